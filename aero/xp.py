@@ -1,0 +1,119 @@
+"""One source of physics for numpy, CasADi and JAX.
+
+Every model in winglap (wing aero, tyres, chassis) is written once against the
+functions of this module.  Each call looks at the types of its arguments and
+dispatches to CasADi (SX/MX/DM), to ``jax.numpy`` (JAX arrays and tracers) or
+to NumPy (everything else), in the spirit of ``aerosandbox.numpy``.  JAX is
+imported lazily, so plain numpy or CasADi use never pays for it.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+pi = math.pi
+_CASADI_TYPES = (ca.SX, ca.MX, ca.DM)
+
+
+def _is_jax(a: Any) -> bool:
+    mod = type(a).__module__
+    return mod.startswith("jax") or mod.startswith("jaxlib")
+
+
+def backend(*args: Any) -> str:
+    """'casadi', 'jax' or 'numpy': the namespace the arguments call for."""
+    for a in args:
+        if isinstance(a, _CASADI_TYPES):
+            return "casadi"
+    for a in args:
+        if _is_jax(a):
+            return "jax"
+    return "numpy"
+
+
+def _jnp():
+    import jax.numpy as jnp  # lazy: importing jax costs about a second
+
+    return jnp
+
+
+def _unary(np_name: str, ca_name: str | None = None):
+    ca_name = ca_name or np_name
+
+    def f(x):
+        b = backend(x)
+        if b == "casadi":
+            return getattr(ca, ca_name)(x)
+        if b == "jax":
+            return getattr(_jnp(), np_name)(x)
+        return getattr(np, np_name)(x)
+
+    f.__name__ = np_name
+    f.__doc__ = f"Backend-dispatched {np_name}."
+    return f
+
+
+sin = _unary("sin")
+cos = _unary("cos")
+tan = _unary("tan")
+exp = _unary("exp")
+log = _unary("log")
+sqrt = _unary("sqrt")
+tanh = _unary("tanh")
+arctan = _unary("arctan", "atan")
+abs = _unary("abs", "fabs")  # noqa: A001 - deliberate shadowing inside this namespace
+
+
+def arctan2(y, x):
+    b = backend(y, x)
+    if b == "casadi":
+        return ca.atan2(y, x)
+    if b == "jax":
+        return _jnp().arctan2(y, x)
+    return np.arctan2(y, x)
+
+
+def fmax(a, b):
+    """Element-wise maximum (non-smooth at a == b)."""
+    be = backend(a, b)
+    if be == "casadi":
+        return ca.fmax(a, b)
+    if be == "jax":
+        return _jnp().maximum(a, b)
+    return np.maximum(a, b)
+
+
+def fmin(a, b):
+    """Element-wise minimum (non-smooth at a == b)."""
+    be = backend(a, b)
+    if be == "casadi":
+        return ca.fmin(a, b)
+    if be == "jax":
+        return _jnp().minimum(a, b)
+    return np.minimum(a, b)
+
+
+def where(cond, a, b):
+    be = backend(cond, a, b)
+    if be == "casadi":
+        return ca.if_else(cond, a, b)
+    if be == "jax":
+        return _jnp().where(cond, a, b)
+    return np.where(cond, a, b)
+
+
+def smooth_max0(x, eps):
+    """Smooth max(x, 0) = (x + sqrt(x^2 + eps^2)) / 2; error <= eps/2, C-infinity."""
+    return 0.5 * (x + sqrt(x * x + eps * eps))
+
+
+def smooth_min0(x, eps):
+    """Smooth min(x, 0) = (x - sqrt(x^2 + eps^2)) / 2."""
+    return 0.5 * (x - sqrt(x * x + eps * eps))
+
+
+def radians(deg):
+    return deg * (pi / 180.0)

@@ -1,0 +1,192 @@
+"""The car parameter set: one documented set of numbers with units and sources.
+
+Every number the vehicle model uses lives here, in one schema, and is read
+from / written to a TOML file (``ocp/data/f1_2022.toml`` is the bundled
+baseline).  Loading validates: a missing or unknown key, a value outside its
+plausible range (which also catches a wrong unit: a mass of 0.83 means tonnes
+were written for kilograms) or a negative mass is refused with an error that
+names the key, its value, its unit and the allowed range.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+DATA_DIR = Path(__file__).parent / "data"
+DEFAULT_CAR = DATA_DIR / "f1_2022.toml"
+
+
+class ParameterError(ValueError):
+    """A car parameter file that cannot be used."""
+
+
+@dataclass(frozen=True)
+class Spec:
+    section: str
+    key: str
+    unit: str
+    low: float
+    high: float
+    doc: str
+
+
+# (section, key, unit, plausible range, meaning and source)
+SCHEMA: tuple[Spec, ...] = (
+    Spec("chassis", "mass", "kg", 500, 1500, "car with driver; FIA 2022 F1 minimum 798 kg + ~30 kg fuel margin (SPEC 5: 830)"),
+    Spec("chassis", "yaw_inertia", "kg m^2", 300, 3000, "yaw moment of inertia; ~1200 for a 2022 F1 car (Perantoni & Limebeer 2014 use 1200)"),
+    Spec("chassis", "wheelbase", "m", 2.0, 4.5, "2022 F1 wheelbase ~3.6 m (SPEC 5)"),
+    Spec("chassis", "weight_front", "-", 0.3, 0.7, "static weight share on the front axle; FIA 2022 regs fix ~0.445"),
+    Spec("chassis", "cog_height", "m", 0.15, 0.6, "centre-of-gravity height ~0.30 m (SPEC 5)"),
+    Spec("chassis", "half_width", "m", 0.5, 1.2, "half the car width (2.0 m max, FIA 2022) used as track-edge margin"),
+    Spec("chassis", "rolling_resistance", "-", 0.0, 0.05, "rolling resistance coefficient on the total normal load; F1 tyres ~0.01-0.015"),
+    Spec("environment", "rho", "kg/m^3", 0.9, 1.4, "air density (SPEC 5: 1.225)"),
+    Spec("environment", "g", "m/s^2", 9.7, 9.9, "gravitational acceleration"),
+    Spec("tyre", "mu", "-", 0.5, 3.0, "peak friction at the nominal load (SPEC 5: 1.7)"),
+    Spec("tyre", "load_sensitivity", "-", -0.5, 0.0, "d(mu)/mu per unit relative load change (Pacejka pDy2); -0.05 typical of slicks"),
+    Spec("tyre", "fz_nominal", "N", 1000, 20000, "nominal axle load Fz0 for load sensitivity; 2 x 3000 N per tyre"),
+    Spec("tyre", "B", "1/rad", 3, 40, "magic-formula stiffness factor (peak near 6 deg slip with C=1.6)"),
+    Spec("tyre", "C", "-", 1.0, 2.0, "magic-formula shape factor (lateral ~1.3-1.6)"),
+    Spec("tyre", "E", "-", -2.0, 1.0, "magic-formula curvature factor"),
+    Spec("tyre", "mu_x_over_mu_y", "-", 0.7, 1.3, "friction-ellipse aspect ratio, longitudinal over lateral peak"),
+    Spec("powertrain", "power_max", "W", 1e5, 1.5e6, "peak power, ICE ~560 kW + MGU-K 120 kW + deployment margin (SPEC 5: about 750 kW)"),
+    Spec("powertrain", "driveline_efficiency", "-", 0.5, 1.0, "crank-to-wheel efficiency of gearbox and differential (~0.92)"),
+    Spec("powertrain", "drive_force_max", "N", 1e3, 5e4, "traction-force cap (first-gear torque limit: ~600 N m x 17 overall ratio x 0.92 / 0.36 m)"),
+    Spec("powertrain", "wheel_radius", "m", 0.2, 0.5, "rear tyre rolling radius (18-inch wheels, 720 mm tyre)"),
+    Spec("powertrain", "final_drive", "-", 1.0, 10.0, "final-drive ratio"),
+    Spec("powertrain", "rpm_max", "1/min", 5000, 20000, "engine speed limit (FIA: 15000; power peak ~11500)"),
+    Spec("powertrain", "rpm_shift_down", "1/min", 3000, 18000, "the shooting driver's downshift engine speed"),
+    Spec("powertrain", "gear_1", "-", 0.5, 6.0, "gear ratios 1-7 (8 forward in real 2022 cars; SPEC 5 asks for 7)"),
+    Spec("powertrain", "gear_2", "-", 0.5, 6.0, ""),
+    Spec("powertrain", "gear_3", "-", 0.5, 6.0, ""),
+    Spec("powertrain", "gear_4", "-", 0.5, 6.0, ""),
+    Spec("powertrain", "gear_5", "-", 0.5, 6.0, ""),
+    Spec("powertrain", "gear_6", "-", 0.5, 6.0, ""),
+    Spec("powertrain", "gear_7", "-", 0.5, 6.0, ""),
+    Spec("brakes", "brake_balance", "-", 0.4, 0.8, "front share of the braking force (F1 ~0.55-0.60)"),
+    Spec("brakes", "brake_force_max", "N", 5e3, 1e5, "total braking force the system can apply (F1 peaks ~6 g x 830 kg)"),
+    Spec("steering", "delta_max", "rad", 0.05, 0.8, "road-wheel steering lock (~20 deg)"),
+)
+
+
+@dataclass(frozen=True)
+class CarParams:
+    """Validated car parameters, attribute names as in :data:`SCHEMA` (SI units)."""
+
+    values: dict = field(repr=False)
+    source: str = "defaults"
+
+    def __getattr__(self, name: str) -> Any:
+        try:
+            return self.__dict__["values"][name]
+        except KeyError:
+            raise AttributeError(name) from None
+
+    # -- derived quantities -------------------------------------------
+    @property
+    def a(self) -> float:
+        """CoG to front axle [m]."""
+        return self.wheelbase * (1.0 - self.weight_front)
+
+    @property
+    def b(self) -> float:
+        """CoG to rear axle [m]."""
+        return self.wheelbase * self.weight_front
+
+    @property
+    def gears(self) -> list[float]:
+        return [self.values[f"gear_{i}"] for i in range(1, 8)]
+
+    @property
+    def wheel_power(self) -> float:
+        """Power at the wheels [W]."""
+        return self.power_max * self.driveline_efficiency
+
+    def replace(self, **changes: float) -> "CarParams":
+        vals = dict(self.values)
+        for k, v in changes.items():
+            if k not in vals:
+                raise ParameterError(f"unknown car parameter {k!r}")
+            vals[k] = float(v)
+        return from_flat(vals, source=f"{self.source} (modified)")
+
+    def to_toml(self, path: str | Path) -> None:
+        lines = [f"# winglap car parameters (SI units); written from {self.source}"]
+        section = None
+        for sp in SCHEMA:
+            if sp.section != section:
+                section = sp.section
+                lines += ["", f"[{section}]"]
+            lines.append(f"{sp.key} = {self.values[sp.key]!r}  # [{sp.unit}] {sp.doc}".rstrip())
+        Path(path).write_text("\n".join(lines) + "\n")
+
+
+def _check(sp: Spec, val: Any, where: str) -> float:
+    if isinstance(val, bool) or not isinstance(val, (int, float)):
+        raise ParameterError(f"{where}: [{sp.section}] {sp.key} = {val!r} is not a number ({sp.unit})")
+    val = float(val)
+    if not math.isfinite(val):
+        raise ParameterError(f"{where}: [{sp.section}] {sp.key} = {val} is not finite")
+    if sp.key == "mass" and val <= 0:
+        raise ParameterError(f"{where}: [chassis] mass = {val} kg must be positive")
+    if not (sp.low <= val <= sp.high):
+        raise ParameterError(
+            f"{where}: [{sp.section}] {sp.key} = {val:g} {sp.unit} is outside the plausible range "
+            f"[{sp.low:g}, {sp.high:g}] {sp.unit} (wrong unit?)"
+        )
+    return val
+
+
+def from_flat(values: dict, source: str = "dict") -> CarParams:
+    out = {}
+    for sp in SCHEMA:
+        if sp.key not in values:
+            raise ParameterError(f"{source}: missing car parameter [{sp.section}] {sp.key} ({sp.unit})")
+        out[sp.key] = _check(sp, values[sp.key], source)
+    extra = set(values) - set(out)
+    if extra:
+        raise ParameterError(f"{source}: unknown car parameter(s) {sorted(extra)}")
+    _check_consistency(out, source)
+    return CarParams(out, source)
+
+
+def _check_consistency(v: dict, source: str) -> None:
+    gears = [v[f"gear_{i}"] for i in range(1, 8)]
+    if any(g2 >= g1 for g1, g2 in zip(gears, gears[1:])):
+        raise ParameterError(f"{source}: gear ratios must decrease from gear_1 to gear_7, got {gears}")
+    if v["rpm_shift_down"] >= v["rpm_max"]:
+        raise ParameterError(f"{source}: rpm_shift_down must be below rpm_max")
+
+
+def load_car(path: str | Path | None = None) -> CarParams:
+    """Load and validate a car TOML file (default: the bundled 2022 F1-like car)."""
+    path = Path(path) if path is not None else DEFAULT_CAR
+    try:
+        raw = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ParameterError(f"car parameter file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"{path}: not valid TOML ({exc})") from None
+    flat: dict = {}
+    sections = {sp.section for sp in SCHEMA}
+    for sec, table in raw.items():
+        if sec not in sections or not isinstance(table, dict):
+            raise ParameterError(f"{path}: unknown section [{sec}]; expected {sorted(sections)}")
+        for k, val in table.items():
+            want = next((sp.section for sp in SCHEMA if sp.key == k), None)
+            if want is not None and want != sec:
+                raise ParameterError(f"{path}: {k} belongs in [{want}], found in [{sec}]")
+            flat[k] = val
+    return from_flat(flat, source=str(path))
+
+
+_DEFAULT: CarParams | None = None
+
+
+def default_car() -> CarParams:
+    global _DEFAULT
+    if _DEFAULT is None:
+        _DEFAULT = load_car()
+    return _DEFAULT
