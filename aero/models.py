@@ -84,6 +84,8 @@ _REGISTRY: dict[str, Callable[[], AeroModel]] = {
         "seed-incar", K_L_INCAR, K_D_INCAR,
         description="SPEC section 3 surrogate scaled so the baseline wing carries CLA 1.45, CDA 0.49",
     ),
+    # multi-element vortex lattice with ground effect (aero/vlm.py), imported on first use
+    "vlm": lambda: __import__("aero.vlm", fromlist=["VLMModel"]).VLMModel(),
 }
 _INSTANCES: dict[str, AeroModel] = {}
 

@@ -117,3 +117,13 @@ def smooth_min0(x, eps):
 
 def radians(deg):
     return deg * (pi / 180.0)
+
+
+def solve(A, b):
+    """Solve the linear system A x = b (dense)."""
+    be = backend(A, b)
+    if be == "casadi":
+        return ca.solve(A, b)
+    if be == "jax":
+        return _jnp().linalg.solve(A, b)
+    return np.linalg.solve(A, b)
