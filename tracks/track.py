@@ -61,7 +61,7 @@ def integrate_curvature(
     piece and at the end of the last one (arrays of length ``len(h) + 1``).
     The heading is integrated exactly; the position with a 4-point
     Gauss-Legendre rule per piece, exact to round-off while the heading change
-    per piece stays below ~0.3 rad (e.g. 2-m pieces at 0.1 1/m: error < 1e-9 m).
+    per piece stays below ~0.3 rad (e.g. 2-m pieces at 0.1 1/m: error < 1e-12 m).
     """
     k0, k1, h = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (k0, k1, h)))
     psi = psi0 + np.concatenate(([0.0], np.cumsum(0.5 * h * (k0 + k1))))
