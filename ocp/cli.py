@@ -1,0 +1,126 @@
+"""The ``winglap`` command line (SPEC section 10).
+
+Every command prints a human-readable summary, or with ``--json`` one JSON
+object on stdout (progress and logs go to stderr).  Errors exit non-zero with
+a one-line message on stderr naming what was wrong.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+
+class CLIError(Exception):
+    """An error to report as one line on stderr."""
+
+
+def _emit(args, obj: dict, human: Callable[[dict], str]) -> None:
+    if getattr(args, "json", False):
+        print(json.dumps(obj, default=_json_default))
+    else:
+        print(human(obj))
+
+
+def _json_default(o: Any):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+# -- aero ---------------------------------------------------------------
+def cmd_aero(args) -> None:
+    from aero import get_model
+
+    model = get_model(args.model)
+    theta = model.space.parse(args.design)
+    s = model.summary(theta)
+    _emit(args, s, lambda d: (
+        f"wing aero ({d['model']}): CLA = {d['CLA']:.4f} m^2, CDA = {d['CDA']:.6f} m^2, "
+        f"x_CoP = {d['x_CoP']:.4f}, L/D = {d['L_over_D']:.2f}"
+    ))
+
+
+# -- tracks -------------------------------------------------------------
+def cmd_track_list(args) -> None:
+    from tracks import bundled_names, tumftm_names
+
+    obj = {"bundled": bundled_names(), "downloadable": tumftm_names()}
+    _emit(args, obj, lambda d: "bundled tracks:\n  " + "\n  ".join(d["bundled"])
+          + "\ndownloadable on request (TUMFTM racetrack-database):\n  " + ", ".join(d["downloadable"])
+          + "\nor give a path to a CSV file '# x_m,y_m,w_tr_right_m,w_tr_left_m'")
+
+
+def cmd_track_show(args) -> None:
+    from tracks import load_track
+
+    tr = load_track(args.track)
+    obj = {
+        "name": tr.name,
+        "length_m": tr.length,
+        "closure_error_m": tr.closure_error_m,
+        "min_radius_m": tr.min_radius_m,
+        "n_points": tr.n_points,
+    }
+    _emit(args, obj, lambda d: (
+        f"track {d['name']}: length {d['length_m']:.2f} m, {d['n_points']} points, "
+        f"closure error {d['closure_error_m']:.2e} m, tightest radius {d['min_radius_m']:.1f} m"
+    ))
+
+
+# -- parser ---------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    from aero import DEFAULT_LAP_MODEL, model_names
+
+    p = argparse.ArgumentParser(prog="winglap", description="Lap-time-optimal rear-wing design.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def common(sp):
+        sp.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+    a = sub.add_parser("aero", help="wing aero of a design")
+    a.add_argument("--design", nargs="+", default=None, metavar="D",
+                   help="'baseline', a JSON file {name: value}, or name=value overrides")
+    a.add_argument("--model", default=DEFAULT_LAP_MODEL, help=f"aero model: {', '.join(model_names())}")
+    common(a)
+    a.set_defaults(func=cmd_aero)
+
+    t = sub.add_parser("track", help="bundled and imported tracks")
+    tsub = t.add_subparsers(dest="track_command", required=True)
+    tl = tsub.add_parser("list", help="bundled track names")
+    common(tl)
+    tl.set_defaults(func=cmd_track_list)
+    ts = tsub.add_parser("show", help="facts about one track")
+    ts.add_argument("track", metavar="T", help="bundled name, TUMFTM name or CSV path")
+    common(ts)
+    ts.set_defaults(func=cmd_track_show)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        args.func(args)
+    except KeyboardInterrupt:
+        print("winglap: interrupted", file=sys.stderr)
+        return 130
+    except (CLIError, ValueError, OSError, RuntimeError) as exc:
+        msg = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"winglap {args.command}: error: {msg}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,73 @@
+"""Lap results: lap time, traces, solver statistics, design gradient; save and reload."""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class LapResult:
+    track: str
+    model: str
+    ds: float  # grid step [m]
+    n_nodes: int
+    lap_time: float  # [s]
+    design: np.ndarray  # (n_design,) physical units
+    design_names: list
+    dT_dtheta: np.ndarray  # [s per design unit]
+    status: str  # Ipopt return status
+    iterations: int
+    solve_wall_s: float
+    build_wall_s: float
+    warm_start: bool
+    wing: dict  # CLA, CDA, x_CoP of the wing
+    car_aero: dict  # CLA, CDA, beta_f of the car
+    traces: dict = field(repr=False)  # name -> (N,) arrays along s
+    free_design: bool = False
+
+    @property
+    def v_max_kmh(self) -> float:
+        return float(np.max(self.traces["v"]) * 3.6)
+
+    def gradient_dict(self) -> dict:
+        return {n: float(g) for n, g in zip(self.design_names, self.dT_dtheta)}
+
+    def design_dict(self) -> dict:
+        return {n: float(v) for n, v in zip(self.design_names, self.design)}
+
+    def summary(self) -> dict:
+        """The JSON object of ``winglap solve --json`` (SPEC section 10)."""
+        return {
+            "lap_time_s": self.lap_time,
+            "status": self.status,
+            "iterations": self.iterations,
+            "solve_wall_s": self.solve_wall_s,
+            "n_nodes": self.n_nodes,
+            "v_max_kmh": self.v_max_kmh,
+            "dT_dtheta": self.gradient_dict(),
+            "design": self.design_dict(),
+            "track": self.track,
+            "aero_model": self.model,
+            "ds_m": self.ds,
+            "wing": {k: float(v) for k, v in self.wing.items()},
+            "car_aero": {k: float(v) for k, v in self.car_aero.items()},
+        }
+
+    def save(self, path: str | Path) -> Path:
+        """Write an ``.npz`` with the traces and a JSON header of everything else."""
+        path = Path(path)
+        meta = {k: v for k, v in asdict(self).items() if k not in ("traces", "design", "dT_dtheta")}
+        arrays = {f"trace_{k}": np.asarray(v) for k, v in self.traces.items()}
+        np.savez(path, meta=json.dumps(meta, default=float), design=self.design,
+                 dT_dtheta=self.dT_dtheta, **arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "LapResult":
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            traces = {k[6:]: z[k] for k in z.files if k.startswith("trace_")}
+            return cls(design=z["design"], dT_dtheta=z["dT_dtheta"], traces=traces, **meta)

@@ -1,0 +1,234 @@
+"""Solve the lap: initial guess, Ipopt, the design gradient from the multipliers.
+
+:class:`LapOCP` builds the parametric NLP once for a (track, grid, car, aero
+model) and re-solves it for any design (cold, or warm-started from a previous
+solution).  Every solve returns a :class:`~ocp.results.LapResult` with the lap
+time, the traces, Ipopt's statistics and ``dT/dtheta``; a solve that Ipopt
+does not converge raises :class:`SolveError` with Ipopt's status and where on
+the lap the worst constraint violation sits, never a lap time.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from aero import DEFAULT_LAP_MODEL, AeroModel, get_model
+
+from . import vehicle
+from .params import CarParams, default_car
+from .qss import qss_lap
+from .results import LapResult
+from .transcription import U_SCALE, X_SCALE, node_outputs, transcribe
+
+OK_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+class SolveError(RuntimeError):
+    """Ipopt did not converge; carries the status and the worst violation's place."""
+
+    def __init__(self, msg: str, status: str, s_worst: float | None, stats: dict | None = None):
+        super().__init__(msg)
+        self.status = status
+        self.s_worst = s_worst
+        self.stats = stats or {}
+
+
+@dataclass
+class IpoptSettings:
+    tol: float = 1e-9
+    acceptable_tol: float = 1e-6
+    max_iter: int = 3000
+    mu_strategy: str = "adaptive"
+    print_level: int = 0
+    linear_solver: str = "mumps"
+    extra: dict = field(default_factory=dict)
+
+    def options(self) -> dict:
+        o = {
+            "tol": self.tol,
+            "acceptable_tol": self.acceptable_tol,
+            "acceptable_iter": 10,
+            "max_iter": self.max_iter,
+            "mu_strategy": self.mu_strategy,
+            "print_level": self.print_level,
+            "linear_solver": self.linear_solver,
+            "sb": "yes",
+        }
+        o.update(self.extra)
+        return o
+
+
+@dataclass
+class Warm:
+    """A previous solution to start from (primal and dual)."""
+
+    x: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+
+
+class LapOCP:
+    """The minimum-time lap of one track as a parametric NLP in the design.
+
+    Parameters: ``track`` (a :class:`tracks.Track`), ``ds`` grid step [m],
+    ``model`` aero model name or instance, ``car`` parameters (default: the
+    bundled F1-like car), ``free_design`` to make theta a decision variable.
+    """
+
+    def __init__(self, track, ds: float = 2.0, model: str | AeroModel = DEFAULT_LAP_MODEL,
+                 car: CarParams | None = None, *, free_design: bool = False,
+                 ipopt: IpoptSettings | None = None, expand: bool = False,
+                 reg: tuple[float, float] = (1e-3, 0.0)):
+        t0 = time.perf_counter()
+        self.track = track
+        self.ds = ds
+        self.model = get_model(model)
+        self.space = self.model.space
+        self.car = car or default_car()
+        self.free_design = free_design
+        self.ipopt = ipopt or IpoptSettings()
+        self.tr = transcribe(track, ds, self.car, self.model, free_design=free_design, reg=reg)
+        expand = expand and self.model.symbolic
+        opts = {"ipopt": self.ipopt.options(), "print_time": False, "expand": expand,
+                "error_on_fail": False}
+        self.solver = ca.nlpsol("lap", "ipopt", self.tr.nlp, opts)
+        self._out_fun, self._out_keys = node_outputs(self.car)
+        self._last: Warm | None = None
+        self.build_s = time.perf_counter() - t0
+
+    # -- initial guess ----------------------------------------------------
+    def initial_guess(self, theta: np.ndarray, friction_margin: float = 0.9) -> np.ndarray:
+        """Quasi-steady speed on the centre line with consistent yaw rate, steer and force.
+
+        The speed profile is the forward-backward point-mass lap (with
+        downforce, drag, power, a friction margin); at every node the side
+        slip, steer and longitudinal command are then solved (Newton, on the
+        same vehicle model) so that the car is in quasi-steady equilibrium:
+        yaw rate v*kappa, no side-slip or yaw acceleration, and the
+        longitudinal acceleration of the speed profile.
+        """
+        tr, car = self.tr, self.car
+        aero = self.model.car(theta)
+        CLA, CDA, beta = float(aero.CLA), float(aero.CDA), float(aero.beta_f)
+        q = qss_lap(car, tr.s, tr.kappa, self.track.length, CLA, CDA, beta, friction_margin)
+        v, r = q.v, q.v * tr.kappa
+        y = np.vstack([np.zeros(tr.N), np.clip(car.wheelbase * tr.kappa, -car.delta_max, car.delta_max),
+                       car.mass * q.ax])  # vy, delta, Fx
+
+        def residual(y):
+            b = vehicle.body_dynamics(car, v, y[0], r, y[1], y[2], CLA, CDA, beta)
+            # body-frame balance: vx_dot - vy r = ax_target, vy_dot + vx r = v^2 kappa
+            return np.vstack([b["vx_dot"] - y[0] * r - q.ax, b["vy_dot"] + v * r - v * r, b["r_dot"]])
+
+        steps = np.array([1e-4, 1e-6, 1.0])[:, None]
+        for _ in range(12):
+            res = residual(y)
+            J = np.empty((tr.N, 3, 3))
+            for j in range(3):
+                dy = np.zeros_like(y)
+                dy[j] = steps[j]
+                J[:, :, j] = ((residual(y + dy) - res) / steps[j]).T
+            try:
+                step = np.linalg.solve(J, res.T[:, :, None])[:, :, 0].T
+            except np.linalg.LinAlgError:
+                break
+            y = y - np.clip(step, -np.array([[1.0], [0.05], [5e3]]), np.array([[1.0], [0.05], [5e3]]))
+            y[1] = np.clip(y[1], -car.delta_max, car.delta_max)
+            y[2] = np.clip(y[2], -car.brake_force_max, car.drive_force_max)
+        X = np.vstack([np.zeros(tr.N), np.zeros(tr.N), v, y[0], r])
+        U = np.vstack([y[1], y[2]])
+        z = self.space.normalise(theta) if self.free_design else None
+        return self.tr.pack(X, U, z)
+
+    # -- solve ----------------------------------------------------------------
+    def solve(self, theta=None, *, warm: Warm | bool | None = None) -> LapResult:
+        """Solve at design ``theta`` (default baseline).
+
+        ``warm=True`` starts from the last solution of this OCP (primal and
+        dual), a :class:`Warm` from that one; default is a cold start from the
+        quasi-steady guess.  With ``free_design`` theta is the starting design.
+        """
+        theta = self.space.validate(self.space.baseline if theta is None else theta)
+        t0 = time.perf_counter()
+        if warm is True:
+            warm = self._last
+        args = dict(lbx=self.tr.lbx, ubx=self.tr.ubx, lbg=self.tr.lbg, ubg=self.tr.ubg)
+        if not self.free_design:
+            args["p"] = theta
+        if isinstance(warm, Warm):
+            args.update(x0=warm.x, lam_x0=warm.lam_x, lam_g0=warm.lam_g)
+            opts_warm = True
+        else:
+            args["x0"] = self.initial_guess(theta)
+            opts_warm = False
+        sol = self.solver(**args)
+        wall = time.perf_counter() - t0
+        stats = self.solver.stats()
+        status = stats.get("return_status", "unknown")
+        x = np.array(sol["x"]).ravel()
+        if status not in OK_STATUSES:
+            name, s_w, viol = self._worst_violation(x, theta)
+            raise SolveError(
+                f"Ipopt did not converge on {self.track.name} (status {status}, "
+                f"{stats.get('iter_count', '?')} iterations): worst constraint violation "
+                f"{viol:.2e} ({name}) at s = {s_w:.1f} m",
+                status, s_w, stats)
+        self._last = Warm(x, np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel())
+        if self.free_design:
+            theta_opt = self.space.denormalise(np.clip(self._last.x[7 * self.tr.N:], 0, 1))
+            grad = self._design_gradient_free()
+        else:
+            theta_opt = theta
+            grad = -np.array(sol["lam_p"]).ravel() * self.tr.T_ref
+        return self._result(x, theta_opt, grad, stats, wall, opts_warm)
+
+    def _design_gradient_free(self) -> np.ndarray:
+        """For the simultaneous NLP: dT/dtheta is the reduced gradient on the design block
+        (the design-bound multipliers, rescaled from normalised to physical units)."""
+        lam = self._last.lam_x[7 * self.tr.N:]
+        return -lam * self.tr.T_ref / (self.space.high - self.space.low)
+
+    def _worst_violation(self, x: np.ndarray, theta: np.ndarray):
+        gfun = ca.Function("g", [self.tr.nlp["x"], self.tr.nlp["p"]], [self.tr.nlp["g"]])
+        g = np.array(gfun(x, [] if self.free_design else theta)).ravel()
+        viol = np.maximum(self.tr.lbg - g, 0) + np.maximum(g - self.tr.ubg, 0)
+        i = int(np.nanargmax(np.where(np.isfinite(viol), viol, np.inf)))
+        name, s_w = self.tr.constraint_location(i)
+        return name, s_w, float(viol[i])
+
+    def _result(self, x, theta, grad, stats, wall, warm) -> LapResult:
+        tr = self.tr
+        X, U, _ = tr.unpack(x)
+        aero = self.model.car(theta)
+        aero3 = np.array([float(aero.CLA), float(aero.CDA), float(aero.beta_f)])
+        out = np.array(self._out_fun.map(tr.N)(X, U, tr.kappa[None, :], aero3))
+        traces = {k: out[i] for i, k in enumerate(self._out_keys)}
+        dt_ds = traces.pop("dt_ds")
+        lap = float(tr.h * dt_ds.sum())
+        t = np.concatenate([[0.0], np.cumsum(0.5 * tr.h * (dt_ds + np.roll(dt_ds, -1)))[:-1]])
+        px, py = self.track.xy_at(tr.s, X[0])
+        traces.update(s=tr.s, t=t, x=px, y=py, n=X[0], xi=X[1], vx=X[2], vy=X[3], r=X[4],
+                      v=np.hypot(X[2], X[3]), delta=U[0], Fx=U[1], kappa=tr.kappa,
+                      power_use=traces["power"] / self.car.wheel_power)
+        wing = self.model.evaluate(theta)
+        return LapResult(
+            track=self.track.name, model=self.model.name, ds=tr.h, n_nodes=tr.N,
+            lap_time=lap, design=np.asarray(theta, float), design_names=self.space.names,
+            dT_dtheta=grad, status=stats["return_status"], iterations=int(stats["iter_count"]),
+            solve_wall_s=wall, build_wall_s=self.build_s, warm_start=warm,
+            wing={"CLA": wing[0], "CDA": wing[1], "x_CoP": wing[2]},
+            car_aero={"CLA": aero3[0], "CDA": aero3[1], "beta_f": aero3[2]},
+            traces=traces, free_design=self.free_design,
+        )
+
+
+def solve_lap(track, theta=None, ds: float = 2.0, model: str | AeroModel = DEFAULT_LAP_MODEL,
+              car: CarParams | None = None, **kw) -> LapResult:
+    """One cold solve: build the NLP and solve it (``solve_wall_s`` includes the build)."""
+    ocp = LapOCP(track, ds, model, car, **kw)
+    res = ocp.solve(theta)
+    res.solve_wall_s += ocp.build_s
+    return res
