@@ -172,8 +172,7 @@ def build(
 
         def residual(p: np.ndarray) -> np.ndarray:
             total, end, _ = _geometry(with_params(p), max_piece=2.0)
-            gap = end[2] - 2 * math.pi * round(end[2] / (2 * math.pi))
-            res = [end[0], end[1], 100.0 * gap]  # heading residual scaled to metres
+            res = [end[0], end[1], 100.0 * _closure(end)[1]]  # heading residual scaled to metres
             if length is not None:
                 res.append(total - length)
             return np.array(res)

@@ -27,15 +27,16 @@ circuits) and the line moves sideways by up to ``meta['max_lateral_shift_m']``
 are re-measured from the shifted line (edge offsets w_left + n, w_right - n,
 n = lateral offset of the input point) and filtered with the same kernel.
 
-No-spike criterion (checked by the tests on every reference circuit, recorded
-as ``meta['max_abs_dkappa_ds']``, warned about when exceeded):
-``max |dkappa/ds| <= MAX_DKAPPA_DS = 0.02 1/m^2`` -- curvature may change by at
-most that of a 10-m-radius hairpin within 5 m (one source point spacing). At
-~15 m/s this corresponds to ~60 deg/s of road-wheel steering, the top of what a
-driver does; unsmoothed 5-m polylines or 0.1-m position noise exceed it by far.
-The reference circuits reach at most ~0.019 (Shanghai's T14 hairpin, which the
-source data turns by 130 deg within ~20 m); 0.25 m of added position noise
-does not change the result materially.
+No-spike criterion (tested on every reference circuit, recorded as
+``meta['max_abs_dkappa_ds']``, warned about when exceeded):
+``max |dkappa/ds| <= MAX_DKAPPA_DS = 0.02 1/m^2``, i.e. the curvature changes at
+most as fast as from straight to a 10-m hairpin radius within 5 m (one source
+point spacing); at ~15 m/s that is ~60 deg/s of road-wheel steering for a
+3.5-m wheelbase, the top of what a driver does. Noise and polygon corners break
+it by far (Monza with smoothing_m = 1 m: 0.11 1/m^2); the real corners of the
+reference circuits do not (worst 0.019, Shanghai's T14 hairpin, which the source
+data turns by 130 deg within ~20 m), and 0.25 m of random position noise added
+to Monza leaves it at 0.009.
 """
 
 from __future__ import annotations
