@@ -19,6 +19,7 @@ from aero import DEFAULT_LAP_MODEL, AeroModel, get_model
 
 from . import vehicle
 from .params import CarParams, default_car
+from .derivatives import nlp_derivative_functions
 from .qss import qss_lap
 from .results import LapResult
 from .transcription import U_SCALE, X_SCALE, node_outputs, transcribe
@@ -91,9 +92,12 @@ class LapOCP:
         self.free_design = free_design
         self.ipopt = ipopt or IpoptSettings()
         self.tr = transcribe(track, ds, self.car, self.model, free_design=free_design, reg=reg)
-        expand = expand and self.model.symbolic
-        opts = {"ipopt": self.ipopt.options(), "print_time": False, "expand": expand,
-                "error_on_fail": False}
+        opts = {"ipopt": self.ipopt.options(), "print_time": False, "error_on_fail": False}
+        self.hand_derivatives = self.model.symbolic and not free_design
+        if self.hand_derivatives:
+            opts.update(nlp_derivative_functions(self.tr, self.car))
+        else:
+            opts["expand"] = expand and self.model.symbolic
         self.solver = ca.nlpsol("lap", "ipopt", self.tr.nlp, opts)
         self._out_fun, self._out_keys = node_outputs(self.car)
         self._last: Warm | None = None

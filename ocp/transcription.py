@@ -91,16 +91,18 @@ class Transcription:
     ubg: np.ndarray
     n_design: int
     free_design: bool
-    g_names: list = field(default_factory=list)  # one label per constraint block row
     T_ref: float = 1.0
+    reg: tuple = (0.0, 0.0)
+    aero: object = None  # MX expression of the car aero [CLA, CDA, beta_f] in p (or the design variables)
 
     @property
     def nx(self) -> int:
         return 7 * self.N + (self.n_design if self.free_design else 0)
 
     def pack(self, X: np.ndarray, U: np.ndarray, z_design: np.ndarray | None = None) -> np.ndarray:
-        """Physical states (5,N) and controls (2,N) -> scaled decision vector."""
-        w = np.concatenate([(X / X_SCALE[:, None]).ravel(order="F"), (U / U_SCALE[:, None]).ravel(order="F")])
+        """Physical states (5,N) and controls (2,N) -> scaled decision vector (node-major)."""
+        W = np.vstack([X / X_SCALE[:, None], U / U_SCALE[:, None]])
+        w = W.ravel(order="F")
         if self.free_design:
             w = np.concatenate([w, z_design])
         return w
@@ -108,19 +110,17 @@ class Transcription:
     def unpack(self, w: np.ndarray):
         w = np.asarray(w).ravel()
         N = self.N
-        X = w[: 5 * N].reshape((5, N), order="F") * X_SCALE[:, None]
-        U = w[5 * N: 7 * N].reshape((2, N), order="F") * U_SCALE[:, None]
+        W = w[: 7 * N].reshape((7, N), order="F")
+        X = W[:5] * X_SCALE[:, None]
+        U = W[5:] * U_SCALE[:, None]
         z = w[7 * N:] if self.free_design else None
         return X, U, z
 
     def constraint_location(self, i: int) -> tuple[str, float]:
-        """Name and arc length [m] of constraint row ``i``."""
-        N = self.N
-        if i < 5 * N:
-            k, j = divmod(i, 5)
-            return f"dynamics defect of {STATE_NAMES[j]}", float(self.s[k])
-        k, j = divmod(i - 5 * N, 3)
-        return PATH_NAMES[j], float(self.s[k])
+        """Name and arc length [m] of constraint row ``i`` (8 rows per node)."""
+        k, j = divmod(i, 8)
+        name = f"dynamics defect of {STATE_NAMES[j]}" if j < 5 else PATH_NAMES[j - 5]
+        return name, float(self.s[k])
 
 
 def transcribe(track, ds: float, car: CarParams, model: AeroModel, *,
@@ -145,17 +145,18 @@ def transcribe(track, ds: float, car: CarParams, model: AeroModel, *,
         )
 
     nd = len(model.space)
-    Xs = ca.MX.sym("X", 5, N)
-    Us = ca.MX.sym("U", 2, N)
+    Wv = ca.MX.sym("W", 7 * N)  # node-major: [n, xi, vx, vy, r, delta, Fx] scaled, node by node
+    Wm = ca.reshape(Wv, 7, N)
+    Xs, Us = Wm[:5, :], Wm[5:, :]
     if free_design:
         Z = ca.MX.sym("z", nd)  # normalised design in [0, 1]
         theta = model.space.low + Z * (model.space.high - model.space.low)
         P = ca.MX.sym("p", 0)
-        w = ca.vertcat(ca.vec(Xs), ca.vec(Us), Z)
+        w = ca.vertcat(Wv, Z)
     else:
         P = ca.MX.sym("p", nd)
         theta = P
-        w = ca.vertcat(ca.vec(Xs), ca.vec(Us))
+        w = Wv
 
     wing = model.casadi_function()(theta)
     car_aero = compose(_wing_view(wing))
@@ -172,7 +173,7 @@ def transcribe(track, ds: float, car: CarParams, model: AeroModel, *,
     T = h * ca.sum2(dt_ds)
     dU = ca.horzcat(Us[:, 1:], Us[:, 0]) - Us
     R = reg[0] * ca.sumsqr(dU[0, :]) + reg[1] * ca.sumsqr(dU[1, :])
-    g = ca.vertcat(ca.vec(defect), ca.vec(path))
+    g = ca.vec(ca.vertcat(defect, path))  # node-major: 5 defects + 3 path rows per node
     nlp = {"x": w, "p": P, "f": T / T_ref + R, "g": g}
 
     big = np.inf
@@ -185,15 +186,15 @@ def transcribe(track, ds: float, car: CarParams, model: AeroModel, *,
     u_hi = np.array([car.delta_max, car.drive_force_max])
     lbU = np.tile(u_lo[:, None], (1, N))
     ubU = np.tile(u_hi[:, None], (1, N))
-    lbx = np.concatenate([(lbX / X_SCALE[:, None]).ravel(order="F"), (lbU / U_SCALE[:, None]).ravel(order="F")])
-    ubx = np.concatenate([(ubX / X_SCALE[:, None]).ravel(order="F"), (ubU / U_SCALE[:, None]).ravel(order="F")])
+    lbx = np.vstack([lbX / X_SCALE[:, None], lbU / U_SCALE[:, None]]).ravel(order="F")
+    ubx = np.vstack([ubX / X_SCALE[:, None], ubU / U_SCALE[:, None]]).ravel(order="F")
     if free_design:
         lbx = np.concatenate([lbx, np.zeros(nd)])
         ubx = np.concatenate([ubx, np.ones(nd)])
-    lbg = np.concatenate([np.zeros(5 * N), np.full(3 * N, -big)])
-    ubg = np.concatenate([np.zeros(5 * N), np.ones(3 * N)])
+    lbg = np.tile(np.r_[np.zeros(5), np.full(3, -big)], N)
+    ubg = np.tile(np.r_[np.zeros(5), np.ones(3)], N)
     return Transcription(nlp=nlp, N=N, h=h, s=s, kappa=kappa, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg,
-                         n_design=nd, free_design=free_design, T_ref=T_ref)
+                         n_design=nd, free_design=free_design, T_ref=T_ref, reg=tuple(reg), aero=aero)
 
 
 class _wing_view:

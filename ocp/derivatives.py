@@ -1,0 +1,129 @@
+"""Hand-assembled sparse derivatives of the lap NLP from per-node SX functions.
+
+CasADi's automatic NLP derivatives either expand the whole NLP to SX (a few
+seconds of symbolic work per thousand nodes) or colour the MX graph (many
+sweeps per evaluation).  The lap NLP has a simple structure -- every node's
+physics touches only that node's 7 variables -- so its derivatives are built
+here from three tiny SX functions differentiated once and ``map``-ped over the
+grid:
+
+* gradient: ``d c_k / d z_k`` of the node's lap-time contribution;
+* constraint Jacobian: ``A_k = d fs_k / d z_k`` (scaled state derivative) and
+  ``B_k = d path_k / d z_k``; defect k is ``z_{k+1}[:5] - z_k[:5] - h/2 (fs_k +
+  fs_{k+1})``, so its rows are ``-E - h/2 A_k`` and ``E - h/2 A_{k+1}``;
+* Lagrangian Hessian: block-diagonal 7x7 per node, ``hess_z(sigma c_k + mu_k
+  . path_k - h/2 (lam_k + lam_{k-1}) . fs_k)``, plus the constant couplings of
+  the control-rate regularisation.
+
+The values are gathered into CCS order with one permutation and cast to the
+sparsity pattern.  Used for fixed designs with symbolic aero; results agree
+with CasADi's own derivatives to round-off (tested).
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .transcription import U_SCALE, X_SCALE, Transcription, node_function
+
+SCALE = np.r_[X_SCALE, U_SCALE]
+
+
+def _ccs(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray):
+    """Sparsity of the triplets and the permutation from triplet order to CCS order."""
+    perm = np.lexsort((rows, cols))
+    sp = ca.Sparsity.triplet(nrow, ncol, rows[perm].tolist(), cols[perm].tolist())
+    if sp.nnz() != rows.size:
+        raise AssertionError("duplicate entries in a hand-built sparsity pattern")
+    return sp, perm
+
+
+def nlp_derivative_functions(tr: Transcription, car) -> dict:
+    """``{"grad_f", "jac_g", "hess_lag"}`` Functions for ``nlpsol`` options."""
+    if tr.free_design:
+        raise ValueError("hand-built derivatives are for fixed designs (theta in p)")
+    N, h = tr.N, tr.h
+    node = node_function(car)
+    z = ca.SX.sym("z", 7)
+    kap = ca.SX.sym("kappa")
+    aero = ca.SX.sym("aero", 3)
+    dx, path, dt_ds = node(z[:5] * X_SCALE, z[5:] * U_SCALE, kap, aero)
+    fs = dx / X_SCALE
+    c = h * dt_ds / tr.T_ref
+    sigma = ca.SX.sym("sigma")
+    lam = ca.SX.sym("lam", 5)
+    mu = ca.SX.sym("mu", 3)
+    r0, r1 = tr.reg
+    Lk = sigma * (c + 2 * r0 * z[5] ** 2 + 2 * r1 * z[6] ** 2) + ca.dot(mu, path) - 0.5 * h * ca.dot(lam, fs)
+    Hk = ca.hessian(Lk, z)[0]
+    triu = [(i, j) for j in range(7) for i in range(j + 1)]
+    f_grad = ca.Function("node_grad", [z, kap, aero], [c, ca.gradient(c, z)]).expand()
+    f_jac = ca.Function("node_jac", [z, kap, aero],
+                        [fs, path, ca.vec(ca.jacobian(fs, z)), ca.vec(ca.jacobian(path, z))]).expand()
+    f_hess = ca.Function("node_hess", [z, kap, aero, sigma, lam, mu],
+                         [ca.vertcat(*[Hk[i, j] for i, j in triu])]).expand()
+
+    w = ca.MX.sym("x", 7 * N)
+    p = ca.MX.sym("p", tr.n_design)
+    aero_p = ca.substitute(tr.aero, tr.nlp["p"], p)
+    W = ca.reshape(w, 7, N)
+    K = ca.DM(tr.kappa).T
+    k = np.arange(N)
+    nxt = (k + 1) % N
+
+    def shift_left(M):  # column k+1 at k
+        return ca.horzcat(M[:, 1:], M[:, 0])
+
+    def shift_right(M):  # column k-1 at k
+        return ca.horzcat(M[:, -1], M[:, :-1])
+
+    # --- objective and gradient -------------------------------------------
+    cval, cgrad = f_grad.map(N)(W, K, aero_p)
+    D = shift_left(W[5:, :]) - W[5:, :]
+    f = ca.sum2(cval) + r0 * ca.sumsqr(D[0, :]) + r1 * ca.sumsqr(D[1, :])
+    G = cgrad + ca.vertcat(ca.MX(5, N), -2 * ca.DM([r0, r1]) * (D - shift_right(D)))
+    grad_f = ca.Function("nlp_grad_f", [w, p], [f, ca.densify(ca.vec(G))], ["x", "p"], ["f", "grad_f_x"])
+
+    # --- constraints and Jacobian -----------------------------------------
+    fsv, pathv, Av, Bv = f_jac.map(N)(W, K, aero_p)
+    defect = shift_left(W[:5, :]) - W[:5, :] - 0.5 * h * (fsv + shift_left(fsv))
+    g = ca.vec(ca.vertcat(defect, pathv))
+    E = np.zeros((5, 7))
+    E[:5, :5] = np.eye(5)
+    Ev = ca.DM(E.ravel(order="F"))
+    D0 = -Ev - 0.5 * h * Av
+    D1 = Ev - 0.5 * h * shift_left(Av)
+    vals = ca.vec(ca.densify(ca.vertcat(D0, D1, Bv)))
+    e35 = np.arange(35)
+    e21 = np.arange(21)
+    rows = np.concatenate([
+        (8 * k[:, None] + e35 % 5), (8 * k[:, None] + e35 % 5), (8 * k[:, None] + 5 + e21 % 3)], axis=1)
+    cols = np.concatenate([
+        (7 * k[:, None] + e35 // 5), (7 * nxt[:, None] + e35 // 5), (7 * k[:, None] + e21 // 3)], axis=1)
+    spJ, permJ = _ccs(8 * N, 7 * N, rows.ravel(), cols.ravel())
+    J = ca.sparsity_cast(vals[permJ.tolist()], spJ)
+    jac_g = ca.Function("nlp_jac_g", [w, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
+
+    # --- Lagrangian Hessian (upper triangle) ---------------------------------
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", 8 * N)
+    Lg = ca.reshape(lam_g, 8, N)
+    lam_d = Lg[:5, :]
+    hv = f_hess.map(N)(W, K, aero_p, lam_f, lam_d + shift_right(lam_d), Lg[5:, :])
+    ti = np.array([i for i, _ in triu])
+    tj = np.array([j for _, j in triu])
+    hrows = [7 * k[:, None] + ti]
+    hcols = [7 * k[:, None] + tj]
+    hvals = [ca.vec(ca.densify(hv))]
+    for idx, r in ((5, r0), (6, r1)):
+        if r:
+            a, b = 7 * k + idx, 7 * nxt + idx
+            hrows.append(np.minimum(a, b)[:, None])
+            hcols.append(np.maximum(a, b)[:, None])
+            hvals.append(ca.repmat(-2 * r * lam_f, N, 1))
+    spH, permH = _ccs(7 * N, 7 * N, np.concatenate([r.ravel() for r in hrows]),
+                      np.concatenate([c.ravel() for c in hcols]))
+    H = ca.sparsity_cast(ca.vertcat(*hvals)[permH.tolist()], spH)
+    hess_lag = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [H],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    return {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess_lag}
