@@ -131,8 +131,8 @@ class Panelling:
     clearance of several chords; False: image every panel).
     """
 
-    n_span: int = 8
-    n_chord: tuple[int, ...] = (1, 1, 1)
+    n_span: int = 6
+    n_chord: tuple[int, ...] = (2, 1, 1)
     spacing: str = "cosine"
     cosine_weight: float = 0.75
     n_section: int = 8
@@ -587,7 +587,7 @@ CHORD_FRACTIONS = (1.0, 0.45, 0.30)  # element chords / mainplane chord (mainpla
 GAP = (0.04, 0.04)  # slot gap of flap1, flap2 (normal to the element ahead) / mainplane chord
 OVERLAP = (0.03, 0.03)  # overlap of flap1, flap2 (along the element ahead) / mainplane chord
 CAMBER = (0.087, 0.087, 0.087)  # parabolic camber / element chord: high-lift sections (Selig S1223: 8.7 %)
-DEFAULT_PANELLING = Panelling()  # 8 strips per half span, 1 chordwise panel per element, 8-vortex section
+DEFAULT_PANELLING = Panelling()  # 6 strips per half span, 2 + 1 + 1 chordwise panels, 8-vortex section
 
 
 def wing_elements(d: Mapping[str, Any]) -> list[Element]:
