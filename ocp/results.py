@@ -27,6 +27,7 @@ class LapResult:
     car_aero: dict  # CLA, CDA, beta_f of the car
     traces: dict = field(repr=False)  # name -> (N,) arrays along s
     free_design: bool = False
+    objective: float = float("nan")  # lap time + control-rate regularisation [s]
 
     @property
     def v_max_kmh(self) -> float:

@@ -21,6 +21,7 @@ from . import vehicle
 from .params import CarParams, default_car
 from .derivatives import nlp_derivative_functions
 from .qss import qss_lap
+from .sensitivity import RegularisationSensitivity
 from .results import LapResult
 from .transcription import U_SCALE, X_SCALE, node_outputs, transcribe
 
@@ -94,8 +95,10 @@ class LapOCP:
         self.tr = transcribe(track, ds, self.car, self.model, free_design=free_design, reg=reg)
         opts = {"ipopt": self.ipopt.options(), "print_time": False, "error_on_fail": False}
         self.hand_derivatives = self.model.symbolic and not free_design
+        self._sens = None
         if self.hand_derivatives:
-            opts.update(nlp_derivative_functions(self.tr, self.car))
+            self._derivs = nlp_derivative_functions(self.tr, self.car)
+            opts.update(self._derivs)
         else:
             opts["expand"] = expand and self.model.symbolic
         self.solver = ca.nlpsol("lap", "ipopt", self.tr.nlp, opts)
@@ -186,8 +189,21 @@ class LapOCP:
             grad = self._design_gradient_free()
         else:
             theta_opt = theta
-            grad = -np.array(sol["lam_p"]).ravel() * self.tr.T_ref
-        return self._result(x, theta_opt, grad, stats, wall, opts_warm)
+            grad = self._design_gradient(x, theta, sol)
+        res = self._result(x, theta_opt, grad, stats, wall, opts_warm)
+        res.objective = float(sol["f"]) * self.tr.T_ref
+        return res
+
+    def _design_gradient(self, x, theta, sol) -> np.ndarray:
+        """dT*/dtheta [s per unit]: the multiplier gradient of the objective, less the
+        regularisation's share (see :mod:`ocp.sensitivity`)."""
+        lam_p = np.array(sol["lam_p"]).ravel()
+        if not any(self.tr.reg):
+            return -lam_p * self.tr.T_ref
+        if self._sens is None:
+            self._sens = RegularisationSensitivity(self.tr, self._derivs)
+        dR = self._sens.dR_dp(x, theta, np.array(sol["lam_g"]).ravel(), np.array(sol["lam_x"]).ravel())
+        return (-lam_p - dR) * self.tr.T_ref
 
     def _design_gradient_free(self) -> np.ndarray:
         """For the simultaneous NLP: dT/dtheta is the reduced gradient on the design block

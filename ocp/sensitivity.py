@@ -1,0 +1,76 @@
+"""The exact design gradient of the lap time from the NLP multipliers.
+
+The NLP minimises ``J = T / T_ref + R`` where ``R`` is the small control-rate
+regularisation.  At the optimum the envelope theorem gives ``dJ*/dp =
+-lam_p`` (CasADi's sign convention: ``lam_p`` is the multiplier of the
+parameter, ``L = f + lam_g' g + lam_x' x``): that is the multiplier gradient,
+one solve, no finite differences.  The lap time is ``T* = T_ref (J* - R*)``,
+so
+
+    dT*/dp = T_ref * (-lam_p - dR*/dp),
+
+and the (small) regularisation term ``dR*/dp = grad_x R . dx*/dp`` is the
+parametric sensitivity of the primal solution, obtained here by one adjoint
+solve with the KKT matrix of the active set at the solution (the same system
+Ipopt factorised at its last iteration).  Without this correction the
+gradient would be that of ``J``, off by about 0.2 % on ``synthetic-3100``.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sps
+import scipy.sparse.linalg as spla
+
+ACTIVE_TOL = 1e-5  # multipliers above this fraction of the largest mark active constraints (inactive ones sit near mu/slack ~ 1e-11)
+
+
+def _csc(M) -> sps.csc_matrix:
+    M = ca.DM(M)
+    sp = M.sparsity()
+    colind, row = np.array(sp.colind()), np.array(sp.row())
+    return sps.csc_matrix((np.array(M.nonzeros()), row, colind), shape=M.shape)
+
+
+class RegularisationSensitivity:
+    """Builds (once per NLP) the pieces of the adjoint solve for ``dR*/dp``."""
+
+    def __init__(self, tr, derivs: dict):
+        self.tr = tr
+        nlp = tr.nlp
+        w, p = nlp["x"], nlp["p"]
+        lam = ca.MX.sym("lam", nlp["g"].shape[0])
+        L = nlp["f"] + ca.dot(lam, nlp["g"])
+        self._mixed = ca.Function("L_xp", [w, p, lam], [ca.jacobian(ca.gradient(L, w), p),
+                                                        ca.jacobian(nlp["g"], p)])
+        self._derivs = derivs
+
+    def grad_R(self, x: np.ndarray) -> np.ndarray:
+        tr = self.tr
+        W = x[: 7 * tr.N].reshape((7, tr.N), order="F")
+        g = np.zeros_like(W)
+        for row, r in ((5, tr.reg[0]), (6, tr.reg[1])):
+            if r:
+                u = W[row]
+                g[row] = 2 * r * (2 * u - np.roll(u, 1) - np.roll(u, -1))
+        return g.ravel(order="F")
+
+    def dR_dp(self, x: np.ndarray, p: np.ndarray, lam_g: np.ndarray, lam_x: np.ndarray) -> np.ndarray:
+        tr = self.tr
+        H = _csc(self._derivs["hess_lag"](x, p, 1.0, lam_g))
+        H = H + sps.triu(H, 1).T
+        _, Jg = self._derivs["jac_g"](x, p)
+        Jg = _csc(Jg)
+        Mx, Mg = (np.array(ca.DM(m).full()) for m in self._mixed(x, p, lam_g))
+        scale_g = max(np.abs(lam_g).max(), 1e-300)
+        scale_x = max(np.abs(lam_x).max(), 1e-300)
+        eq = tr.lbg == tr.ubg
+        act_g = np.flatnonzero(eq | (np.abs(lam_g) > ACTIVE_TOL * scale_g))
+        free = np.flatnonzero(np.abs(lam_x) <= ACTIVE_TOL * scale_x)
+        A = Jg[act_g][:, free]
+        Hf = H[free][:, free]
+        nA = act_g.size
+        K = sps.bmat([[Hf, A.T], [A, None]], format="csc")
+        rhs = np.concatenate([self.grad_R(x)[free], np.zeros(nA)])
+        y = spla.splu(K).solve(rhs)
+        return -(y[: free.size] @ Mx[free] + y[free.size:] @ Mg[act_g])
