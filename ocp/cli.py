@@ -78,6 +78,56 @@ def cmd_track_show(args) -> None:
     ))
 
 
+# -- solve ----------------------------------------------------------------
+def cmd_solve(args) -> None:
+    from pathlib import Path
+
+    from aero import get_model
+    from tracks import load_track
+
+    from .plots import plot_all
+    from .solve import LapOCP
+
+    model = get_model(args.aero)
+    theta = model.space.parse(args.design)
+    track = load_track(args.track)
+    log(f"winglap solve: {track.name} ({track.length:.0f} m), ds = {args.ds} m, aero {model.name}")
+    t0 = time.perf_counter()
+    ocp = LapOCP(track, ds=args.ds, model=model)
+    res = ocp.solve(theta)
+    res.solve_wall_s = time.perf_counter() - t0  # build + solve, as SPEC 10 asks
+    obj = res.summary()
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        res.save(out / "lap.npz")
+        (out / "lap.json").write_text(json.dumps(obj, indent=2, default=_json_default))
+        plots = plot_all(res, track, out)
+        obj["files"] = {"result": str(out / "lap.npz"), **{k: str(v) for k, v in plots.items()}}
+        log(f"wrote {out}/lap.npz, lap.json and {len(plots)} plots")
+    _emit(args, obj, _solve_text)
+
+
+def _solve_text(d: dict) -> str:
+    lines = [
+        f"{d['track']}: lap time {d['lap_time_s']:.3f} s  (aero {d['aero_model']}, ds {d['ds_m']:.2f} m, "
+        f"{d['n_nodes']} nodes)",
+        f"Ipopt {d['status']} in {d['iterations']} iterations, {d['solve_wall_s']:.2f} s wall; "
+        f"top speed {d['v_max_kmh']:.1f} km/h",
+        f"car CLA {d['car_aero']['CLA']:.3f} m^2, CDA {d['car_aero']['CDA']:.3f} m^2, "
+        f"front balance {d['car_aero']['beta_f']:.4f}",
+        "design gradient dT/dtheta (from the NLP multipliers):",
+    ]
+    from aero import REAR_WING
+
+    units = dict(zip(REAR_WING.names, REAR_WING.units))
+    for name, g in d["dT_dtheta"].items():
+        lines.append(f"  {name:28s} {g:+.6f} s/{units.get(name, 'unit')}   (at {d['design'][name]:g})")
+    if "files" in d:
+        lines.append("files: " + ", ".join(d["files"].values()))
+    return "\n".join(lines)
+
+
 # -- parser ---------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     from aero import DEFAULT_LAP_MODEL, model_names
@@ -104,6 +154,14 @@ def build_parser() -> argparse.ArgumentParser:
     ts.add_argument("track", metavar="T", help="bundled name, TUMFTM name or CSV path")
     common(ts)
     ts.set_defaults(func=cmd_track_show)
+    so = sub.add_parser("solve", help="minimum-time lap at one design, with dT/dtheta")
+    so.add_argument("--track", required=True, metavar="T", help="bundled name, TUMFTM name or CSV path")
+    so.add_argument("--design", nargs="+", default=None, metavar="D")
+    so.add_argument("--ds", type=float, default=2.0, help="grid step [m] (default 2.0)")
+    so.add_argument("--aero", default=DEFAULT_LAP_MODEL, help=f"aero model: {', '.join(model_names())}")
+    so.add_argument("--out", default=None, metavar="DIR", help="write lap.npz, lap.json and plots here")
+    common(so)
+    so.set_defaults(func=cmd_solve)
     return p
 
 

@@ -102,6 +102,8 @@ class LapOCP:
         else:
             opts["expand"] = expand and self.model.symbolic
         self.solver = ca.nlpsol("lap", "ipopt", self.tr.nlp, opts)
+        self._opts = opts
+        self._warm_solver = None
         self._out_fun, self._out_keys = node_outputs(self.car)
         self._last: Warm | None = None
         self.build_s = time.perf_counter() - t0
@@ -171,9 +173,9 @@ class LapOCP:
         else:
             args["x0"] = self.initial_guess(theta)
             opts_warm = False
-        sol = self.solver(**args)
+        sol = (self._warm() if opts_warm else self.solver)(**args)
         wall = time.perf_counter() - t0
-        stats = self.solver.stats()
+        stats = (self._warm() if opts_warm else self.solver).stats()
         status = stats.get("return_status", "unknown")
         x = np.array(sol["x"]).ravel()
         if status not in OK_STATUSES:
@@ -193,6 +195,16 @@ class LapOCP:
         res = self._result(x, theta_opt, grad, stats, wall, opts_warm)
         res.objective = float(sol["f"]) * self.tr.T_ref
         return res
+
+    def _warm(self):
+        """A second Ipopt instance that starts from the given primal-dual point at a small barrier."""
+        if self._warm_solver is None:
+            o = dict(self._opts)
+            o["ipopt"] = dict(o["ipopt"], warm_start_init_point="yes", mu_init=1e-6,
+                              warm_start_bound_push=1e-9, warm_start_slack_bound_push=1e-9,
+                              warm_start_mult_bound_push=1e-9)
+            self._warm_solver = ca.nlpsol("lap_warm", "ipopt", self.tr.nlp, o)
+        return self._warm_solver
 
     def _design_gradient(self, x, theta, sol) -> np.ndarray:
         """dT*/dtheta [s per unit]: the multiplier gradient of the objective, less the

@@ -1,0 +1,171 @@
+"""The lap OCP: convergence, physics checks, the multiplier gradient, bad input."""
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from aero import REAR_WING, DesignError, SeedModel
+from aero.surrogate import K_D_INCAR, K_L_INCAR
+from ocp.derivatives import nlp_derivative_functions
+from ocp.results import LapResult
+from ocp.solve import IpoptSettings, LapOCP, SolveError
+from tracks import Track, load_track
+
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "tracks"
+
+
+@pytest.fixture(scope="module")
+def s3100():
+    return load_track("synthetic-3100")
+
+
+@pytest.fixture(scope="module")
+def coarse(s3100):
+    ocp = LapOCP(s3100, ds=4.0, ipopt=IpoptSettings(tol=1e-10))
+    return ocp, ocp.solve()
+
+
+def test_baseline_lap_converges_and_is_plausible(coarse):
+    ocp, r = coarse
+    assert r.status == "Solve_Succeeded"
+    assert 45.0 < r.lap_time < 60.0  # 3.1 km of 70 m corners: ~215 km/h average
+    assert r.car_aero["CLA"] == pytest.approx(3.5, abs=1e-4)
+    # the lap time is the trapezoidal integral of dt/ds; the time trace ends one step short of the lap
+    assert r.traces["t"][-1] < r.lap_time
+
+
+def test_car_stays_on_track_and_within_friction(coarse):
+    ocp, r = coarse
+    wl, wr = ocp.track.widths_at(r.traces["s"])
+    hw = ocp.car.half_width
+    n = r.traces["n"]
+    assert np.all(n <= wl - hw + 1e-6) and np.all(n >= -(wr - hw) - 1e-6)
+    assert r.traces["ellipse_front"].max() <= 1 + 1e-6
+    assert r.traces["ellipse_rear"].max() <= 1 + 1e-6
+    assert r.traces["power_use"].max() <= 1 + 1e-6
+    # the limits are actually used: the car is at the friction limit somewhere and at full power somewhere
+    assert r.traces["ellipse_rear"].max() > 0.99 and r.traces["power_use"].max() > 0.99
+
+
+def test_hand_derivatives_equal_casadi_ad(s3100):
+    ocp = LapOCP(s3100, ds=10.0)
+    tr = ocp.tr
+    d = nlp_derivative_functions(tr, ocp.car)
+    rng = np.random.default_rng(0)
+    x = ocp.initial_guess(REAR_WING.baseline) + 0.01 * rng.standard_normal(tr.nx)
+    p = REAR_WING.baseline
+    lam = rng.standard_normal(tr.nlp["g"].shape[0])
+    w, P, f, g = tr.nlp["x"], tr.nlp["p"], tr.nlp["f"], tr.nlp["g"]
+    lf = ca.MX.sym("lf")
+    lg = ca.MX.sym("lg", g.shape[0])
+    ref = ca.Function("ref", [w, P, lf, lg], [ca.gradient(f, w), ca.jacobian(g, w),
+                                              ca.triu(ca.hessian(lf * f + ca.dot(lg, g), w)[0])])
+    G0, J0, H0 = (ca.DM(a).full() for a in ref(x, p, 0.7, lam))
+    G1 = ca.DM(d["grad_f"](x, p)[1]).full()
+    J1 = ca.DM(d["jac_g"](x, p)[1]).full()
+    H1 = ca.DM(d["hess_lag"](x, p, 0.7, lam)).full()
+    for a, b in ((G0, G1), (J0, J1), (H0, H1)):
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-10 * max(1.0, np.abs(a).max()))
+
+
+def _fd_check(ocp, base, names, rel=1e-4):
+    """Central differences of tightly converged re-solves, warm-started from the base solution."""
+    warm = ocp._last
+    g = base.dT_dtheta
+    rng = REAR_WING.high - REAR_WING.low
+    for name in names:
+        i = REAR_WING.index(name)
+        h = 1e-3 * rng[i]
+        tp, tm = base.design.copy(), base.design.copy()
+        tp[i] += h
+        tm[i] -= h
+        fd = (ocp.solve(tp, warm=warm).lap_time - ocp.solve(tm, warm=warm).lap_time) / (2 * h)
+        assert abs(g[i] - fd) <= rel * abs(fd), (name, g[i], fd)
+
+
+def test_multiplier_gradient_matches_finite_differences(coarse):
+    ocp, r = coarse
+    g = np.abs(r.dT_dtheta * (REAR_WING.high - REAR_WING.low))
+    top = [REAR_WING.names[i] for i in np.argsort(-g)[:3]]
+    _fd_check(ocp, r, top)
+    ocp.solve(r.design)  # leave the fixture's OCP as it was
+
+
+@pytest.mark.slow
+def test_multiplier_gradient_every_entry_synthetic(s3100):
+    ocp = LapOCP(s3100, ds=2.0, ipopt=IpoptSettings(tol=1e-10))
+    r = ocp.solve()
+    g = np.abs(r.dT_dtheta)
+    names = [n for n, gi in zip(REAR_WING.names, g) if gi > 1e-3 * g.max()]
+    _fd_check(ocp, r, names)
+
+
+@pytest.mark.slow
+def test_multiplier_gradient_real_track():
+    if not SHARED.exists():
+        pytest.skip("../shared/tracks not present")
+    ocp = LapOCP(load_track(SHARED / "Spielberg.csv"), ds=3.0, ipopt=IpoptSettings(tol=1e-10))
+    r = ocp.solve()
+    g = np.abs(r.dT_dtheta)
+    names = [n for n, gi in zip(REAR_WING.names, g) if gi > 1e-3 * g.max()]
+    _fd_check(ocp, r, names)
+
+
+def test_more_downforce_at_equal_drag_is_never_slower(s3100):
+    base = LapOCP(s3100, ds=5.0, model=SeedModel("t-base", K_L_INCAR, K_D_INCAR)).solve()
+    more = LapOCP(s3100, ds=5.0, model=SeedModel("t-more", 1.1 * K_L_INCAR, K_D_INCAR)).solve()
+    assert more.car_aero["CLA"] > base.car_aero["CLA"]
+    assert more.car_aero["CDA"] == pytest.approx(base.car_aero["CDA"])
+    assert more.lap_time < base.lap_time
+
+
+def test_top_speed_on_the_power_circuit():
+    tr = load_track("synthetic-power")
+    assert tr.longest_straight_m() > 1300
+    r = LapOCP(tr, ds=4.0).solve()
+    assert 330.0 <= r.v_max_kmh <= 370.0
+
+
+def test_warm_start_reproduces_the_cold_solution(coarse):
+    ocp, r = coarse
+    w = ocp.solve(r.design, warm=True)
+    assert w.iterations <= r.iterations / 2
+    assert w.lap_time == pytest.approx(r.lap_time, rel=1e-7)
+
+
+def test_result_save_and_reload(coarse, tmp_path):
+    _, r = coarse
+    p = r.save(tmp_path / "lap.npz")
+    q = LapResult.load(p)
+    assert q.lap_time == r.lap_time and q.status == r.status and q.design_names == r.design_names
+    np.testing.assert_array_equal(q.dT_dtheta, r.dT_dtheta)
+    np.testing.assert_array_equal(q.traces["v"], r.traces["v"])
+
+
+def test_design_out_of_bounds_is_refused(coarse):
+    ocp, _ = coarse
+    bad = REAR_WING.baseline.copy()
+    bad[REAR_WING.index("flap2_deg")] = 40.0
+    with pytest.raises(DesignError, match="flap2_deg = 40"):
+        ocp.solve(bad)
+
+
+def test_too_narrow_track_says_where(s3100):
+    wl = s3100.w_left.copy()
+    wr = s3100.w_right.copy()
+    k = np.searchsorted(s3100.s, 1000.0)
+    wl[k - 20: k + 20] = 0.9
+    wr[k - 20: k + 20] = 0.9
+    narrow = Track(name="narrow", s=s3100.s, kappa=s3100.kappa, w_left=wl, w_right=wr, x=s3100.x,
+                   y=s3100.y, psi=s3100.psi, length=s3100.length, source="test", meta={})
+    with pytest.raises(ValueError, match=r"too narrow for the car at s = 9[0-9]{2}\.\d m"):
+        LapOCP(narrow, ds=4.0)
+
+
+def test_failed_solve_raises_with_status_and_place(s3100):
+    ocp = LapOCP(s3100, ds=5.0, ipopt=IpoptSettings(max_iter=3))
+    with pytest.raises(SolveError, match=r"Maximum_Iterations_Exceeded.*at s = \d+\.\d m") as exc:
+        ocp.solve()
+    assert exc.value.status == "Maximum_Iterations_Exceeded"
+    assert 0 <= exc.value.s_worst < s3100.length
