@@ -104,12 +104,12 @@ def test_lifting_line_elliptic_wing_AR20():
     c0 = 4 * S / (math.pi * b)
     res = lattice([Element(0.0, 0.0, c0, ALPHA)],
                   Planform(b / 2, chord_scale=lambda e: np.sqrt(np.clip(1 - e**2, 0, None))),
-                  Panelling(n_span=20, n_chord=(1,)))
+                  Panelling(n_span=20, n_chord=(1,), cosine_weight=1.0))
     CL, CDi = res.CLA / S, res.CDiA / S
     CL_llt = 2 * math.pi * ALPHA * AR / (AR + 2)
-    assert abs(CL / CL_llt - 1) < 0.02  # measured -1.2 % (lifting-surface effect)
+    assert abs(CL / CL_llt - 1) < 0.02  # measured -1.3 % (lifting-surface effect, cf. Helmbold)
     assert abs(CDi / (CL**2 / (math.pi * AR)) - 1) < 0.02  # at the same lift: measured +0.03 %
-    assert abs(CDi / (CL_llt**2 / (math.pi * AR)) - 1) < 0.03  # at the same alpha: measured -2.4 %
+    assert abs(CDi / (CL_llt**2 / (math.pi * AR)) - 1) < 0.03  # at the same alpha: measured -2.5 %
 
 
 def test_lifting_line_rectangular_wing_AR20():
@@ -120,7 +120,7 @@ def test_lifting_line_rectangular_wing_AR20():
     CL_llt, CDi_llt = _glauert_rectangular(AR, ALPHA)
     assert abs(CL / CL_llt - 1) < 0.02  # measured -1.6 %
     # induced drag at equal lift: lifting-surface theory (and aerosandbox's VLM) load
-    # the rectangular tip less than lifting-line theory: measured -4 %
+    # the rectangular tip less than lifting-line theory: measured -4.8 %
     assert abs((CDi / CL**2) / (CDi_llt / CL_llt**2) - 1) < 0.06
 
 
@@ -182,7 +182,7 @@ def test_ground_effect_monotone_and_free_air_limit():
     assert all(a > b for a, b in zip(cla, cla[1:])), cla  # CL rises as the clearance falls
     assert all(c > free for c in cla)
     assert cla[-1] == pytest.approx(free, rel=2e-4)
-    assert cla[heights.index(H_CLEARANCE)] / free - 1 == pytest.approx(0.045, abs=0.02)  # measured +4.4 %
+    assert cla[heights.index(H_CLEARANCE)] / free - 1 == pytest.approx(0.047, abs=0.02)  # measured +4.7 %
 
 
 def test_single_wing_ground_effect_raises_lift_and_cuts_induced_drag():
@@ -198,7 +198,7 @@ def test_lumped_ground_images_match_full_images():
     d = SP.unpack(BASE)
     full = rear_wing_lattice(d, Panelling(lump_images=False))
     lump = rear_wing_lattice(d, Panelling(lump_images=True))
-    assert float(lump.CLA) == pytest.approx(float(full.CLA), rel=2e-3)  # measured 2e-4
+    assert float(lump.CLA) == pytest.approx(float(full.CLA), rel=2e-3)  # measured 6e-4
     assert float(lump.CDiA) == pytest.approx(float(full.CDiA), rel=2e-3)
 
 
