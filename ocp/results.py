@@ -28,6 +28,7 @@ class LapResult:
     traces: dict = field(repr=False)  # name -> (N,) arrays along s
     free_design: bool = False
     objective: float = float("nan")  # lap time + control-rate regularisation [s]
+    gradient_wall_s: float = 0.0  # time spent on dT/dtheta after the solve [s]
 
     @property
     def v_max_kmh(self) -> float:

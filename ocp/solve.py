@@ -189,11 +189,15 @@ class LapOCP:
         if self.free_design:
             theta_opt = self.space.denormalise(np.clip(self._last.x[7 * self.tr.N:], 0, 1))
             grad = self._design_gradient_free()
+            grad_wall = 0.0
         else:
             theta_opt = theta
+            tg = time.perf_counter()
             grad = self._design_gradient(x, theta, sol)
+            grad_wall = time.perf_counter() - tg
         res = self._result(x, theta_opt, grad, stats, wall, opts_warm)
         res.objective = float(sol["f"]) * self.tr.T_ref
+        res.gradient_wall_s = grad_wall
         return res
 
     def _warm(self):

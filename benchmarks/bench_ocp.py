@@ -1,0 +1,104 @@
+"""OCP speed benchmark (issue: the lap OCP). Prints measured medians and ratios.
+
+Wall time = building the NLP + the Ipopt solve (imports excluded), as reported
+by ``winglap solve``'s ``solve_wall_s``.
+
+    python benchmarks/bench_ocp.py [--repeat 3] [--skip-fd] [--skip-scaling]
+"""
+from __future__ import annotations
+
+import argparse
+import resource
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from ocp.solve import LapOCP  # noqa: E402
+from tracks import load_track  # noqa: E402
+
+SHARED = ROOT.parent / "shared" / "tracks"
+
+
+def cold(track, ds):
+    t0 = time.perf_counter()
+    ocp = LapOCP(track, ds=ds)
+    r = ocp.solve()
+    return time.perf_counter() - t0, r, ocp
+
+
+def median_cold(track, ds, repeat):
+    runs = [cold(track, ds) for _ in range(repeat)]
+    walls = [w for w, _, _ in runs]
+    return statistics.median(walls), runs[-1][1], runs[-1][2]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--skip-fd", action="store_true")
+    ap.add_argument("--skip-scaling", action="store_true")
+    a = ap.parse_args(argv)
+
+    s3100 = load_track("synthetic-3100")
+    w, r, ocp = median_cold(s3100, 2.0, a.repeat)
+    print(f"synthetic-3100 ds=2: cold wall median {w:.2f} s (target <= 5 s), lap {r.lap_time:.3f} s, "
+          f"{r.iterations} it, build {ocp.build_s:.2f} s")
+
+    # gradient overhead: the multiplier gradient vs. the solve (first solve builds its functions)
+    ocp2 = LapOCP(s3100, ds=2.0)
+    first = ocp2.solve()
+    tg = statistics.median([ocp2.solve(warm=True).gradient_wall_s for _ in range(a.repeat)])
+    print(f"design gradient: {tg * 1e3:.0f} ms after each solve = {100 * tg / w:.1f} % of a cold solve "
+          f"(target <= 5 %; first call incl. building {first.gradient_wall_s * 1e3:.0f} ms); a 31-solve "
+          f"finite-difference gradient costs ~{31 * w:.0f} s -> {31 * w / tg:.0f}x more")
+
+    # warm start after a small design change
+    th = ocp2.space.baseline.copy()
+    th[0] += 0.002
+    ocp2.solve(th, warm=True)  # builds the warm solver
+    ws = []
+    for k in range(a.repeat):
+        th2 = ocp2.space.baseline.copy()
+        th2[0] += 0.001 * (k + 1)
+        base = ocp2.solve()  # fresh base point
+        t0 = time.perf_counter()
+        rw = ocp2.solve(th2, warm=True)
+        ws.append((time.perf_counter() - t0, rw.iterations))
+    tw = statistics.median([x for x, _ in ws])
+    print(f"warm re-solve after a small design change: median {tw:.2f} s, {statistics.median([i for _, i in ws]):.0f} it "
+          f"= {100 * tw / w:.0f} % of a cold solve (target <= 15 %)")
+
+    if SHARED.exists():
+        cat = load_track(SHARED / "Catalunya.csv")
+        wc, rc, oc = median_cold(cat, 2.5, max(1, a.repeat - 1))
+        print(f"Catalunya ds=2.5: cold wall median {wc:.2f} s (target <= 10 s), lap {rc.lap_time:.3f} s, "
+              f"{rc.iterations} it, {rc.n_nodes} nodes")
+
+    if not a.skip_scaling:
+        rows = []
+        for ds in (4.0, 2.0, 1.0, 0.5):
+            code = (f"import sys, time, resource; sys.path.insert(0, {str(ROOT)!r});"
+                    "from ocp.solve import LapOCP; from tracks import load_track;"
+                    f"t0=time.perf_counter(); r=LapOCP(load_track('synthetic-3100'), ds={ds}).solve();"
+                    "print(time.perf_counter()-t0, r.n_nodes, r.iterations,"
+                    " resource.getrusage(resource.RUSAGE_SELF).ru_maxrss/1024)")
+            out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+            t, n, it, mb = out.stdout.split()
+            rows.append((ds, float(t), int(n), int(it), float(mb)))
+            print(f"  ds={ds}: N={n}, {t[:5]} s, {it} it, peak RSS {float(mb):.0f} MB")
+        N = np.array([r[2] for r in rows], float)
+        T = np.array([r[1] for r in rows])
+        slope = np.polyfit(np.log(N), np.log(T), 1)[0]
+        print(f"scaling: wall ~ N^{slope:.2f} over ds in 4..0.5 m (target <= 1.3); "
+              f"peak memory at ds=0.5: {rows[-1][4]:.0f} MB (target < 4096)")
+
+
+if __name__ == "__main__":
+    main()
