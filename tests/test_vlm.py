@@ -108,7 +108,7 @@ def test_lifting_line_elliptic_wing_AR20():
     CL, CDi = res.CLA / S, res.CDiA / S
     CL_llt = 2 * math.pi * ALPHA * AR / (AR + 2)
     assert abs(CL / CL_llt - 1) < 0.02  # measured -1.3 % (lifting-surface effect, cf. Helmbold)
-    assert abs(CDi / (CL**2 / (math.pi * AR)) - 1) < 0.02  # at the same lift: measured +0.03 %
+    assert abs(CDi / (CL**2 / (math.pi * AR)) - 1) < 0.02  # at the same lift: measured +0.03 % (0.026 %)
     assert abs(CDi / (CL_llt**2 / (math.pi * AR)) - 1) < 0.03  # at the same alpha: measured -2.5 %
 
 
@@ -167,8 +167,8 @@ def test_swept_wing_against_aerosandbox():
     ref = vlm.run()
     res = lattice([Element(0.0, 0.0, c, ALPHA)], Planform(b / 2, sweep=math.radians(sweep)),
                   Panelling(n_span=16, n_chord=(1,)))
-    assert res.CLA / (b * c) == pytest.approx(float(ref["CL"]), rel=0.03)  # measured -0.2 %
-    assert res.CDiA / (b * c) == pytest.approx(float(ref["CD"]), rel=0.03)  # measured +0.7 %
+    assert res.CLA / (b * c) == pytest.approx(float(ref["CL"]), rel=0.03)  # measured -0.1 %
+    assert res.CDiA / (b * c) == pytest.approx(float(ref["CD"]), rel=0.03)  # measured +0.5 %
 
 
 # ---------------------------------------------------------------------------
