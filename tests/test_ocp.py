@@ -169,3 +169,25 @@ def test_failed_solve_raises_with_status_and_place(s3100):
         ocp.solve()
     assert exc.value.status == "Maximum_Iterations_Exceeded"
     assert 0 <= exc.value.s_worst < s3100.length
+
+
+def test_point_mass_variant_reproduces_the_quasi_steady_lap(s3100):
+    from aero import get_model
+    from ocp.params import default_car
+    from ocp.pointmass import solve_point_mass
+    from ocp.qss import qss_lap
+
+    r = solve_point_mass(s3100, ds=4.0)
+    a = get_model("seed-incar").car(REAR_WING.baseline)
+    q = qss_lap(default_car(), r["s"], s3100.kappa_at(r["s"]), s3100.length, float(a.CLA), float(a.CDA),
+                float(a.beta_f))
+    assert abs(r["lap_time"] - q.lap_time) <= 0.005 * q.lap_time
+    # the optimiser cannot beat the forward-backward profile by more than the discretisation error
+    assert np.max(r["v"] - q.v) < 0.5
+
+
+@pytest.mark.slow
+def test_mesh_convergence(s3100):
+    T2 = LapOCP(s3100, ds=2.0).solve().lap_time
+    T1 = LapOCP(s3100, ds=1.0).solve().lap_time
+    assert abs(T2 - T1) / T1 < 1e-3
