@@ -126,4 +126,26 @@ def nlp_derivative_functions(tr: Transcription, car) -> dict:
     H = ca.sparsity_cast(ca.vertcat(*hvals)[permH.tolist()], spH)
     hess_lag = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [H],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-    return {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess_lag}
+    # --- parameter derivatives (for the sensitivity of the solution) ---------
+    # p enters only through the 3 car-aero values a(p): d(grad_x L)/dp = d(grad_x L)/da . da/dp
+    Lk_a = ca.Function("node_Lxa", [z, kap, aero, sigma, lam, mu],
+                       [ca.jacobian(ca.gradient(Lk, z), aero),
+                        ca.jacobian(fs, aero), ca.jacobian(path, aero)]).expand()
+    Lxa, fsa, patha = Lk_a.map(N)(W, K, aero_p, lam_f, lam_d + shift_right(lam_d), Lg[5:, :])
+    # mapped outputs are horizontally stacked (rows x 3N); node k occupies columns 3k..3k+2
+    Lxa = ca.reshape(ca.densify(Lxa), 7, 3 * N)
+    ga = ca.vertcat(-0.5 * h * (ca.densify(fsa) + shift_left_blocks(ca.densify(fsa), 3)), ca.densify(patha))
+    a_p = ca.jacobian(aero_p, p)
+    dp = ca.Function("nlp_dp", [w, p, lam_f, lam_g], [Lxa, ga, a_p],
+                     ["x", "p", "lam_f", "lam_g"], ["Lxa", "ga", "a_p"])
+    return {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess_lag, "_dp": dp}
+
+
+def shift_left_blocks(M, width: int):
+    """Move column block k+1 (of ``width`` columns) to block k, periodically."""
+    return ca.horzcat(M[:, width:], M[:, :width])
+
+
+def blocks_to_rows(M: np.ndarray, rows_per_node: int, N: int) -> np.ndarray:
+    """(r, 3N) node-stacked blocks -> (r*N, 3) rows in node-major order."""
+    return M.reshape(rows_per_node, 3, N, order="F").transpose(2, 0, 1).reshape(N * rows_per_node, 3)

@@ -22,6 +22,8 @@ import numpy as np
 import scipy.sparse as sps
 import scipy.sparse.linalg as spla
 
+from .derivatives import blocks_to_rows
+
 ACTIVE_TOL = 1e-5  # multipliers above this fraction of the largest mark active constraints (inactive ones sit near mu/slack ~ 1e-11)
 
 
@@ -37,13 +39,13 @@ class RegularisationSensitivity:
 
     def __init__(self, tr, derivs: dict):
         self.tr = tr
-        nlp = tr.nlp
-        w, p = nlp["x"], nlp["p"]
-        lam = ca.MX.sym("lam", nlp["g"].shape[0])
-        L = nlp["f"] + ca.dot(lam, nlp["g"])
-        self._mixed = ca.Function("L_xp", [w, p, lam], [ca.jacobian(ca.gradient(L, w), p),
-                                                        ca.jacobian(nlp["g"], p)])
         self._derivs = derivs
+
+    def _mixed(self, x, p, lam_g):
+        """d(grad_x L)/dp (7N x np) and dg/dp (8N x np), through the 3 car-aero values."""
+        N = self.tr.N
+        Lxa, ga, a_p = (np.array(ca.DM(m).full()) for m in self._derivs["_dp"](x, p, 1.0, lam_g))
+        return blocks_to_rows(Lxa, 7, N) @ a_p, blocks_to_rows(ga, 8, N) @ a_p
 
     def grad_R(self, x: np.ndarray) -> np.ndarray:
         tr = self.tr
@@ -61,7 +63,7 @@ class RegularisationSensitivity:
         H = H + sps.triu(H, 1).T
         _, Jg = self._derivs["jac_g"](x, p)
         Jg = _csc(Jg)
-        Mx, Mg = (np.array(ca.DM(m).full()) for m in self._mixed(x, p, lam_g))
+        Mx, Mg = self._mixed(x, p, lam_g)
         scale_g = max(np.abs(lam_g).max(), 1e-300)
         scale_x = max(np.abs(lam_x).max(), 1e-300)
         eq = tr.lbg == tr.ubg

@@ -98,7 +98,7 @@ class LapOCP:
         self._sens = None
         if self.hand_derivatives:
             self._derivs = nlp_derivative_functions(self.tr, self.car)
-            opts.update(self._derivs)
+            opts.update({k: f for k, f in self._derivs.items() if not k.startswith("_")})
         else:
             opts["expand"] = expand and self.model.symbolic
         self.solver = ca.nlpsol("lap", "ipopt", self.tr.nlp, opts)

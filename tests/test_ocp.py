@@ -191,3 +191,17 @@ def test_mesh_convergence(s3100):
     T2 = LapOCP(s3100, ds=2.0).solve().lap_time
     T1 = LapOCP(s3100, ds=1.0).solve().lap_time
     assert abs(T2 - T1) / T1 < 1e-3
+
+
+def test_parameter_derivatives_equal_casadi_ad(coarse):
+    ocp, r = coarse
+    tr = ocp.tr
+    x, p, lg = ocp._last.x, r.design, ocp._last.lam_g
+    w, P = tr.nlp["x"], tr.nlp["p"]
+    lam = ca.MX.sym("lam", tr.nlp["g"].shape[0])
+    L = tr.nlp["f"] + ca.dot(lam, tr.nlp["g"])
+    ref = ca.Function("ref", [w, P, lam], [ca.jacobian(ca.gradient(L, w), P), ca.jacobian(tr.nlp["g"], P)])
+    A, B = (ca.DM(m).full() for m in ref(x, p, lg))
+    Mx, Mg = ocp._sens._mixed(x, p, lg)
+    np.testing.assert_allclose(Mx, A, rtol=0, atol=1e-12 * np.abs(A).max())
+    np.testing.assert_allclose(Mg, B, rtol=0, atol=1e-12 * np.abs(B).max())

@@ -1,0 +1,498 @@
+"""Forward-shooting lap simulator in JAX: the OCP's car, a 7-speed gearbox and a driver.
+
+The car is the OCP's vehicle model itself (:func:`ocp.vehicle.body_dynamics`
+and :func:`ocp.vehicle.curvilinear_rates`, called on JAX arrays through
+:mod:`aero.xp`, never copied).  Around it:
+
+* **States** in the curvilinear frame of the track's centre line,
+  ``(s, n, xi, vx, vy, r)``, integrated *in time* with classical RK4 at a
+  fixed step ``dt`` inside one ``jax.lax.scan`` over a fixed number of steps
+  (the lap plus a margin).  ``s`` is not wrapped: the lap starts at arc length
+  ``s0`` and ends where ``s`` crosses ``s0 + L``; the lap time is read there by
+  linear interpolation between the two steps that straddle the crossing (a
+  continuous function of the design).  ``s0`` is the apex of the slowest
+  corner of the reference line, where the car's speed is pinned by the
+  cornering limit: a lap timed from there is a flying lap (the timing line
+  position does not change the time of a periodic lap).
+* **Controls** are computed once per step and held over it (a 1/dt Hz
+  digital driver): steering by linearised pure pursuit of the reference line
+  (centre line or a racing line, e.g. the OCP's) with a look-ahead distance
+  growing with speed, path-curvature feed-forward and yaw-rate feedback;
+  throttle/brake by a feed-forward + proportional law on the target speed
+  (:mod:`ocp.shooting_target`, the quasi-steady limit speed on the line,
+  computed in JAX from the *design's* aero, with a friction margin), with a
+  short speed preview.
+* **Limits**: the longitudinal command is saturated (smoothly) by the engine
+  in the current gear, the traction cap, the brake force limit and by what
+  each axle's friction ellipse leaves after its lateral force (traction
+  control / ABS at ``ellipse_max``); the steering by the lock.  The OCP
+  imposes the same ellipse as a constraint, so the car is the same.
+* **Gearbox**: 7 ratios from the car parameters; upshift when the engine
+  speed exceeds ``rpm_max``, downshift below ``rpm_shift_down`` (one gear per
+  step).  Engine: constant torque below ``rpm_shift_down``, constant power
+  ``power_max`` from there to the rev limit (a smooth cut above
+  :data:`RPM_LIMIT`).  With this curve the envelope of the gear curves is the
+  OCP's power model ``min(drive_force_max, eta P / v)``; see
+  ``power_band_droop`` to give the engine a power peak instead.
+
+Everything is smooth (``smooth_max0``-based clips and minima) except the gear
+index, which is a discrete state; with a flat power band the drive force is
+continuous across a shift, so ``jax.grad`` of the lap time is meaningful.
+
+The design ``theta`` is always a traced array; car parameters are Python
+constants; track arrays are traced arguments, so tracks that share the grid
+size and the number of steps (both bucketed) share one compiled function.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field, replace
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from aero import DEFAULT_LAP_MODEL, AeroModel, compose, get_model
+from aero import xp
+from aero.surrogate import WingAero
+
+from . import vehicle
+from .params import CarParams, default_car
+from .qss import qss_lap
+from .shooting_target import target_speed
+
+jax.config.update("jax_enable_x64", True)
+
+RPM_LIMIT = 15000.0  # [1/min] rev limiter (FIA 2022); the driver upshifts at car.rpm_max
+RPM_TO_RAD = 2.0 * math.pi / 60.0
+
+
+# --------------------------------------------------------------------------- settings
+@dataclass(frozen=True)
+class Driver:
+    """Driver model gains and margins (all plain floats: part of the compiled function)."""
+
+    friction_margin: float = 0.95  # target speed uses this share of the tyres' peak grip
+    ellipse_max: float = 0.98  # traction control / ABS: friction-ellipse use the driver allows
+    lookahead_min: float = 8.0  # [m] pure-pursuit look-ahead at standstill
+    lookahead_time: float = 0.45  # [s] look-ahead growth with speed
+    curvature_preview: float = 0.10  # [s] path-curvature feed-forward taken this far ahead
+    yaw_gain: float = 0.06  # [rad per rad/s] steering per yaw-rate error
+    speed_gain: float = 3.0  # [1/s] proportional gain on the speed error
+    speed_preview: float = 0.15  # [s] target speed taken this far ahead
+    power_band_droop: float = 0.0  # 0: flat power from rpm_shift_down to the limit
+    continuous_steering: bool = True  # steering law evaluated at every RK4 stage (else held over the step)
+
+
+@dataclass(frozen=True)
+class Integrator:
+    dt: float = 0.02  # [s] fixed step (RK4)
+    grid_ds: float = 2.0  # [m] target spacing of the line tables (bucketed to multiples of 512 nodes)
+    steps_margin: float = 1.25  # steps cover margin x the quasi-steady lap time
+    steps_bucket: int = 500
+    checkpoint: bool = True  # rematerialise each step in the backward pass (memory for vmap)
+    unroll: int = 1
+
+
+# --------------------------------------------------------------------------- the line
+@dataclass
+class ReferenceLine:
+    """The line the driver follows, tabulated on a uniform periodic grid of the track's s.
+
+    Columns of :attr:`table` (M, 7): n_ref, chi_ref (line heading relative to
+    the track tangent), kappa_line (the line's own curvature), kappa_c (the
+    centre line's curvature, for the curvilinear equations), w_left, w_right,
+    dsig (the line's arc length from node i to i+1).
+    """
+
+    name: str
+    length: float
+    s: np.ndarray
+    table: np.ndarray
+    s_start: float
+    track: object = field(repr=False, default=None)
+
+    COLS = ("n_ref", "chi_ref", "kappa_line", "kappa_c", "w_left", "w_right", "dsig")
+
+    @property
+    def M(self) -> int:
+        return self.table.shape[0]
+
+    def col(self, name: str) -> np.ndarray:
+        return self.table[:, self.COLS.index(name)]
+
+
+def _grid_size(length: float, ds: float, bucket: int = 512) -> int:
+    return int(bucket * max(1, math.ceil(length / ds / bucket)))
+
+
+def _periodic_smooth(x: np.ndarray, h: float, sigma_m: float) -> np.ndarray:
+    if sigma_m <= 0:
+        return x
+    M = x.size
+    k = np.fft.rfftfreq(M, d=h)
+    return np.fft.irfft(np.fft.rfft(x) * np.exp(-0.5 * (2 * np.pi * k * sigma_m) ** 2), n=M)
+
+
+def reference_line(track, reference="centre", *, grid_ds: float = 2.0, smooth_m: float = 3.0) -> ReferenceLine:
+    """Tabulate the driver's reference line.
+
+    ``reference``: ``"centre"``; a :class:`~ocp.results.LapResult` (its racing
+    line ``traces['n']``); or a pair ``(s, n)`` of arrays (lateral offset of the
+    line along the track's s, periodic).  The racing line is smoothed with a
+    Gaussian of ``smooth_m`` metres before its curvature is taken.
+    """
+    L = float(track.length)
+    M = _grid_size(L, grid_ds)
+    h = L / M
+    s = np.arange(M) * h
+    kc = np.asarray(track.kappa_at(s), float)
+    wl, wr = (np.asarray(w, float) for w in track.widths_at(s))
+    if isinstance(reference, str):
+        if reference not in ("centre", "center"):
+            raise ValueError(f"unknown reference line {reference!r}: use 'centre', a LapResult or (s, n)")
+        n_ref = np.zeros(M)
+        name = "centre"
+    else:
+        if hasattr(reference, "traces"):
+            s_r, n_r = reference.traces["s"], reference.traces["n"]
+            name = f"ocp racing line ({reference.track}, ds={reference.ds:g})"
+        else:
+            s_r, n_r = reference
+            name = "given line"
+        n_ref = np.interp(s, np.asarray(s_r, float), np.asarray(n_r, float), period=L)
+        n_ref = _periodic_smooth(n_ref, h, smooth_m)
+    dn = (np.roll(n_ref, -1) - np.roll(n_ref, 1)) / (2 * h)
+    g = 1.0 - n_ref * kc
+    chi = np.arctan2(dn, g)
+    dchi = (np.roll(chi, -1) - np.roll(chi, 1)) / (2 * h)
+    stretch = np.hypot(dn, g)  # d sigma / ds
+    k_line = (kc + dchi) / stretch
+    dsig = 0.5 * h * (stretch + np.roll(stretch, -1))
+    table = np.column_stack([n_ref, chi, k_line, kc, wl, wr, dsig])
+    line = ReferenceLine(name=name, length=L, s=s, table=table, s_start=0.0, track=track)
+    return line
+
+
+# --------------------------------------------------------------------------- helpers (JAX)
+def _smin(a, b, eps):
+    """Smooth min(a, b)."""
+    return a - xp.smooth_max0(a - b, eps)
+
+
+def _sclip(x, lo, hi, eps):
+    """Smooth clip of x to [lo, hi] (lo < hi), C-infinity, exact far from the bounds."""
+    return lo + xp.smooth_max0(x - lo, eps) - xp.smooth_max0(x - hi, eps)
+
+
+def _lookup(table, s, h, M):
+    """Periodic linear interpolation of the rows of ``table`` (M, K) at arc length ``s``."""
+    x = s / h
+    i0 = jnp.floor(x)
+    w = x - i0
+    i = jnp.mod(i0.astype(jnp.int32), M)
+    j = jnp.mod(i + 1, M)
+    return table[i] * (1.0 - w) + table[j] * w
+
+
+def engine_force(car: CarParams, vx, ratio, droop: float = 0.0):
+    """Drive-force limit [N] at the wheels in the gear of overall ratio ``ratio`` (incl. final drive).
+
+    Engine power: ``power_max`` x min(rpm/rpm_shift_down, 1) (constant torque below
+    the downshift speed), optionally drooping quadratically away from the middle of the
+    shift band, faded out above :data:`RPM_LIMIT`; then the traction cap.
+    """
+    rpm = vx * ratio / car.wheel_radius / RPM_TO_RAD
+    frac = _smin(rpm / car.rpm_shift_down, 1.0, 0.02)
+    if droop:
+        mid = 0.5 * (car.rpm_max + car.rpm_shift_down)
+        half = 0.5 * (car.rpm_max - car.rpm_shift_down)
+        frac = frac * (1.0 - droop * ((rpm - mid) / half) ** 2)
+    cut = 0.5 * (1.0 - jnp.tanh((rpm - RPM_LIMIT) / 100.0))
+    f = car.wheel_power * frac * cut / jnp.maximum(vx, 1.0)
+    return _smin(f, car.drive_force_max, 200.0), rpm
+
+
+# --------------------------------------------------------------------------- the simulation
+def _build(car: CarParams, wing_fn: Callable, drv: Driver, itg: Integrator, M: int, nsteps: int):
+    """The pure JAX lap function ``run(theta, table, L, s0) -> dict`` for fixed sizes."""
+    ratios = jnp.asarray([g * car.final_drive for g in car.gears])
+    n_gears = len(car.gears)
+    dt = itg.dt
+    m = car.mass
+    l = car.wheelbase
+    C = {c: i for i, c in enumerate(ReferenceLine.COLS)}
+
+    def aero3(theta):
+        w = wing_fn(theta)
+        ca_ = compose(WingAero(w[0], w[1], w[2]))
+        return ca_.CLA, ca_.CDA, ca_.beta_f
+
+    def run(theta, table, L, s0):
+        CLA, CDA, beta = aero3(theta)
+        h = L / M
+        v_t = target_speed(car, table[:, C["kappa_line"]], table[:, C["dsig"]], CLA, CDA, beta,
+                           drv.friction_margin)
+        dv_ds = (jnp.roll(v_t, -1) - jnp.roll(v_t, 1)) / (2.0 * h)
+        spd = jnp.stack([v_t, dv_ds], axis=1)
+
+        def resist(vx):
+            down, drag = vehicle.aero_forces(car, CLA, CDA, vx)
+            return drag + car.rolling_resistance * (m * car.g + down)
+
+        def steady_corner(vx, r, Fx):
+            """Side-slip velocity and steer [m/s, rad] of steady cornering at (vx, r) (Newton)."""
+
+            def res(z):
+                b = vehicle.body_dynamics(car, vx, z[0], r, z[1], Fx, CLA, CDA, beta)
+                return jnp.stack([b["vy_dot"] / 10.0, b["r_dot"]])
+
+            z = jnp.stack([jnp.zeros_like(vx), l * r / vx])
+            for _ in range(8):
+                z = z - jnp.linalg.solve(jax.jacfwd(res)(z), res(z))
+            return z[0], z[1]
+
+        def steer(y):
+            """Linearised pure pursuit of the line + curvature feed-forward + yaw-rate feedback."""
+            s, n, xi, vx, vy, r = y
+            row = _lookup(table, s, h, M)
+            v = jnp.sqrt(vx * vx + vy * vy)
+            e = (n - row[C["n_ref"]]) * jnp.cos(row[C["chi_ref"]])
+            course = xi + jnp.arctan(vy / vx) - row[C["chi_ref"]]
+            Ld = drv.lookahead_min + drv.lookahead_time * vx
+            k_ff = _lookup(table[:, C["kappa_line"]], s + drv.curvature_preview * vx, h, M)
+            k_cmd = k_ff + 2.0 * (-e - Ld * jnp.sin(course)) / (Ld * Ld)
+            delta_cmd = l * k_cmd + drv.yaw_gain * (v * k_cmd - r)
+            return _sclip(delta_cmd, -car.delta_max, car.delta_max, 0.005)
+
+        def rhs(y, delta, Fx):
+            s, n, xi, vx, vy, r = y
+            if delta is None:  # the driver steers continuously (evaluated at every stage)
+                delta = steer(y)
+            kc = _lookup(table[:, C["kappa_c"]], s, h, M)
+            b = vehicle.body_dynamics(car, vx, vy, r, delta, Fx, CLA, CDA, beta)
+            dt_ds, dn_ds, dxi_ds = vehicle.curvilinear_rates(n, xi, vx, vy, r, kc)
+            sdot = 1.0 / dt_ds
+            return (sdot, dn_ds * sdot, dxi_ds * sdot, b["vx_dot"], b["vy_dot"], b["r_dot"])
+
+        def step(carry, _):
+            y, Fx_prev, gear = carry
+            s, n, xi, vx, vy, r = y
+            row = _lookup(table, s, h, M)
+            delta = steer(y)
+            delta_hold = None if drv.continuous_steering else delta
+            # -- longitudinal: feed-forward + P on the target speed, previewed
+            tgt = _lookup(spd, s + drv.speed_preview * vx, h, M)
+            Fx_cmd = resist(vx) + m * (vx * tgt[1] + drv.speed_gain * (tgt[0] - vx))
+            # -- limits: engine in gear, traction cap, brakes, friction ellipse left per axle
+            b0 = vehicle.body_dynamics(car, vx, vy, r, delta, Fx_prev, CLA, CDA, beta)
+            mu_f = vehicle.peak_mu(car, b0["Fz_front"]) * b0["Fz_front"]
+            mu_r = vehicle.peak_mu(car, b0["Fz_rear"]) * b0["Fz_rear"]
+            rem_f = car.mu_x_over_mu_y * mu_f * jnp.sqrt(
+                xp.smooth_max0(drv.ellipse_max - (b0["Fy_front"] / mu_f) ** 2, 1e-3))
+            rem_r = car.mu_x_over_mu_y * mu_r * jnp.sqrt(
+                xp.smooth_max0(drv.ellipse_max - (b0["Fy_rear"] / mu_r) ** 2, 1e-3))
+            ratio = ratios[gear]
+            f_eng, rpm = engine_force(car, vx, ratio, drv.power_band_droop)
+            drive_lim = _smin(f_eng, rem_r, 200.0)
+            bb = car.brake_balance
+            brake_lim = _smin(_smin(rem_f / bb, rem_r / (1.0 - bb), 200.0), car.brake_force_max, 200.0)
+            Fx = _sclip(Fx_cmd, -brake_lim, drive_lim, 200.0)
+            # -- RK4 with the controls held over the step
+            k1 = rhs(y, delta_hold, Fx)
+            k2 = rhs(tuple(a + 0.5 * dt * b for a, b in zip(y, k1)), delta_hold, Fx)
+            k3 = rhs(tuple(a + 0.5 * dt * b for a, b in zip(y, k2)), delta_hold, Fx)
+            k4 = rhs(tuple(a + dt * b for a, b in zip(y, k3)), delta_hold, Fx)
+            y_new = tuple(a + dt / 6.0 * (p + 2.0 * q + 2.0 * u + w)
+                          for a, p, q, u, w in zip(y, k1, k2, k3, k4))
+            # -- gearbox: shift rule on the engine speed at the end of the step
+            rpm_new = y_new[3] * ratio / car.wheel_radius / RPM_TO_RAD
+            up = (rpm_new > car.rpm_max) & (gear < n_gears - 1)
+            down = (rpm_new < car.rpm_shift_down) & (gear > 0)
+            gear_new = gear + up.astype(gear.dtype) - down.astype(gear.dtype)
+            out = {
+                "s": y_new[0], "n": y_new[1], "xi": y_new[2], "vx": y_new[3], "vy": y_new[4],
+                "r": y_new[5], "delta": delta, "Fx": Fx, "gear": gear + 1, "rpm": rpm,
+                "v_target": tgt[0], "ellipse_front": b0["ellipse_front"], "ellipse_rear": b0["ellipse_rear"],
+                "margin_left": row[C["w_left"]] - car.half_width - n,
+                "margin_right": row[C["w_right"]] - car.half_width + n,
+                "power": b0["power"],
+            }
+            return (y_new, Fx, gear_new), out
+
+        # initial state: on the line at the start (slowest apex), at the target speed, steady yaw
+        row0 = _lookup(table, s0, h, M)
+        vx0 = _lookup(v_t, s0, h, M)
+        r0 = vx0 * row0[C["kappa_line"]]
+        vy0, _ = steady_corner(vx0, r0, resist(vx0))
+        zero = jnp.zeros_like(vx0)
+        y0 = (s0 + zero, row0[C["n_ref"]] + zero, row0[C["chi_ref"]] - jnp.arctan(vy0 / vx0),
+              vx0, vy0, r0)
+        rpm_all = vx0 * ratios / car.wheel_radius / RPM_TO_RAD
+        gear0 = jnp.clip(jnp.sum(rpm_all > car.rpm_max), 0, n_gears - 1).astype(jnp.int32)
+        body = jax.checkpoint(step) if itg.checkpoint else step
+        _, tr = jax.lax.scan(body, (y0, resist(vx0), gear0), None, length=nsteps, unroll=itg.unroll)
+
+        # lap time: first crossing of s = s0 + L, linear between the straddling steps
+        sig = jnp.concatenate([jnp.zeros(1), tr["s"] - s0])
+        crossed = sig >= L
+        k = jnp.argmax(crossed)
+        ok = jnp.any(crossed)
+        k = jnp.where(ok, k, nsteps)
+        a, b = sig[k - 1], sig[k]
+        lap = dt * (k - 1) + dt * (L - a) / (b - a)
+        lap = jnp.where(ok, lap, jnp.nan)
+        t = dt * jnp.arange(1, nsteps + 1)
+        in_lap = t <= lap + dt
+        big = 1e9
+        margin = jnp.min(jnp.where(in_lap, jnp.minimum(tr["margin_left"], tr["margin_right"]), big))
+        tr = dict(tr, t=t)
+        return {"lap_time": lap, "traces": tr, "min_margin": margin, "v_target": v_t,
+                "aero": jnp.stack([CLA, CDA, beta]), "n_steps_lap": k}
+
+    return run
+
+
+_CACHE: dict = {}
+
+
+def _car_key(car: CarParams):
+    return tuple(sorted(car.values.items()))
+
+
+def _functions(car, wing_fn, wing_key, drv, itg, M, nsteps):
+    key = (_car_key(car), wing_key, drv, itg, M, nsteps)
+    f = _CACHE.get(key)
+    if f is None:
+        run = _build(car, wing_fn, drv, itg, M, nsteps)
+
+        def lap(theta, table, L, s0):
+            return run(theta, table, L, s0)["lap_time"]
+
+        vag = jax.value_and_grad(lap)
+        f = {
+            "run": jax.jit(run),
+            "lap": jax.jit(lap),
+            "vag": jax.jit(vag),
+            "batch_lap": jax.jit(jax.vmap(lap, in_axes=(0, None, None, None))),
+            "batch_vag": jax.jit(jax.vmap(vag, in_axes=(0, None, None, None))),
+            "pure_run": run,
+        }
+        _CACHE[key] = f
+    return f
+
+
+# --------------------------------------------------------------------------- public API
+@dataclass
+class ShootResult:
+    """One simulated lap (NumPy): lap time, whether the car stayed on the track, traces."""
+
+    track: str
+    reference: str
+    model: str
+    lap_time: float
+    on_track: bool
+    min_margin_m: float  # smallest distance of the car's side to a track edge [m] (negative: off)
+    design: np.ndarray
+    car_aero: dict
+    traces: dict = field(repr=False)  # per step, up to the lap crossing
+    v_target: np.ndarray = field(repr=False, default=None)  # (M,) on the line grid
+    s_grid: np.ndarray = field(repr=False, default=None)
+    s_start: float = 0.0
+
+
+class ShootingLap:
+    """The forward-shooting lap of one track for a given reference line, car and aero model.
+
+    ``lap_time(theta)``, ``value_and_grad(theta)``, ``batch_value_and_grad(thetas)``
+    and ``simulate(theta)`` (traces) run jitted functions; ``lap_time_fn`` is the
+    pure JAX function ``theta -> T`` for use in user code (``jax.grad`` etc.).
+    ``wing_fn`` replaces the aero model's wing by any JAX-callable
+    ``theta -> [CLA, CDA, x_CoP]`` (e.g. :func:`ocp.shooting_bridge.external_wing`).
+    """
+
+    def __init__(self, track, reference="centre", *, model: str | AeroModel = DEFAULT_LAP_MODEL,
+                 car: CarParams | None = None, driver: Driver | None = None,
+                 integrator: Integrator | None = None, wing_fn: Callable | None = None):
+        if isinstance(track, str):
+            from tracks import load_track
+
+            track = load_track(track)
+        self.track = track
+        self.model = get_model(model)
+        self.space = self.model.space
+        self.car = car or default_car()
+        self.driver = driver or Driver()
+        self.integrator = itg = integrator or Integrator()
+        self.line = reference_line(track, reference, grid_ds=itg.grid_ds)
+        if wing_fn is None:
+            mdl = self.model
+
+            def wing_fn(theta):
+                w = mdl.wing(theta)
+                return jnp.stack([w.CLA, w.CDA, jnp.asarray(w.x_CoP, dtype=jnp.float64)])
+
+            wing_key = ("model", self.model.name)
+        else:
+            wing_key = ("fn", id(wing_fn))
+        self.wing_fn = wing_fn
+        # start at the slowest point of the line (baseline aero) and size the scan from the QSS lap
+        aero = self.model.car(self.space.baseline)
+        CLA, CDA, beta = float(aero.CLA), float(aero.CDA), float(aero.beta_f)
+        k_line = self.line.col("kappa_line")
+        q = qss_lap(self.car, self.line.s, k_line, self.line.length, CLA, CDA, beta,
+                    self.driver.friction_margin)
+        self.qss_lap_time = q.lap_time
+        self.line.s_start = float(self.line.s[int(np.argmin(q.v_cap))])
+        n = int(math.ceil(q.lap_time * itg.steps_margin / itg.dt / itg.steps_bucket)) * itg.steps_bucket
+        self.n_steps = n
+        self._f = _functions(self.car, wing_fn, wing_key, self.driver, itg, self.line.M, n)
+        self._args = (jnp.asarray(self.line.table), jnp.float64(self.line.length),
+                      jnp.float64(self.line.s_start))
+
+    # -- pure functions ---------------------------------------------------------------
+    def lap_time_fn(self, theta):
+        """Pure JAX ``theta -> lap time`` (traceable, differentiable, vmappable)."""
+        return self._f["pure_run"](theta, *self._args)["lap_time"]
+
+    def _theta(self, theta):
+        if theta is None:
+            theta = self.space.baseline
+        if not isinstance(theta, jax.Array):
+            theta = jnp.asarray(self.space.validate(theta))
+        return theta
+
+    # -- jitted evaluations ------------------------------------------------------------
+    def lap_time(self, theta=None) -> float:
+        return float(self._f["lap"](self._theta(theta), *self._args))
+
+    def value_and_grad(self, theta=None) -> tuple[float, np.ndarray]:
+        T, g = self._f["vag"](self._theta(theta), *self._args)
+        return float(T), np.asarray(g)
+
+    def batch_lap_time(self, thetas) -> np.ndarray:
+        return np.asarray(self._f["batch_lap"](jnp.asarray(thetas, dtype=jnp.float64), *self._args))
+
+    def batch_value_and_grad(self, thetas) -> tuple[np.ndarray, np.ndarray]:
+        T, g = self._f["batch_vag"](jnp.asarray(thetas, dtype=jnp.float64), *self._args)
+        return np.asarray(T), np.asarray(g)
+
+    def simulate(self, theta=None) -> ShootResult:
+        theta = self._theta(theta)
+        out = self._f["run"](theta, *self._args)
+        lap = float(out["lap_time"])
+        k = int(out["n_steps_lap"])
+        tr = {key: np.asarray(v)[: k + 1] for key, v in out["traces"].items()}
+        tr["s_lap"] = tr["s"] - self.line.s_start
+        tr["s_track"] = np.mod(tr["s"], self.line.length)
+        tr["v"] = np.hypot(tr["vx"], tr["vy"])
+        a = np.asarray(out["aero"])
+        margin = float(out["min_margin"])
+        return ShootResult(
+            track=self.track.name, reference=self.line.name, model=self.model.name, lap_time=lap,
+            on_track=bool(np.isfinite(lap) and margin >= 0.0), min_margin_m=margin,
+            design=np.asarray(theta), car_aero={"CLA": a[0], "CDA": a[1], "beta_f": a[2]},
+            traces=tr, v_target=np.asarray(out["v_target"]), s_grid=self.line.s,
+            s_start=self.line.s_start)
