@@ -1,0 +1,85 @@
+"""The command-line contract (SPEC section 10): JSON objects, summaries, one-line errors."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ocp.cli import main
+
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "tracks"
+
+
+def run(capsys, *argv):
+    rc = main(list(argv))
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_aero_seed_json_prints_the_reference_numbers(capsys):
+    rc, out, _ = run(capsys, "aero", "--model", "seed", "--json")
+    d = json.loads(out)
+    assert rc == 0 and set(d) == {"CLA", "CDA", "x_CoP", "L_over_D", "model"}
+    assert round(d["CLA"], 4) == 0.1194 and float(f"{d['CDA']:.4g}") == 0.007781
+    assert round(d["x_CoP"], 4) == 0.4075 and round(d["L_over_D"], 2) == 15.35 and d["model"] == "seed"
+
+
+def test_aero_default_is_seed_incar(capsys):
+    rc, out, _ = run(capsys, "aero", "--json")
+    d = json.loads(out)
+    assert d["model"] == "seed-incar" and round(d["CLA"], 2) == 1.45 and round(d["CDA"], 2) == 0.49
+
+
+def test_aero_overrides_and_human_summary(capsys):
+    rc, out, _ = run(capsys, "aero", "--design", "flap1_deg=12", "gurney_mm=4")
+    assert rc == 0 and "CLA =" in out and "L/D" in out
+
+
+def test_bad_design_is_one_line_error(capsys):
+    rc, out, err = run(capsys, "aero", "--design", "chord=0.5")
+    assert rc != 0 and out == ""
+    assert err.count("\n") == 1 and "chord = 0.5 m is outside its bounds [0.22, 0.4]" in err
+
+
+def test_track_list_and_show(capsys):
+    rc, out, _ = run(capsys, "track", "list", "--json")
+    assert "synthetic-3100" in json.loads(out)["bundled"]
+    rc, out, _ = run(capsys, "track", "show", "synthetic-3100", "--json")
+    d = json.loads(out)
+    assert set(d) == {"name", "length_m", "closure_error_m", "min_radius_m", "n_points"}
+    assert abs(d["length_m"] - 3100) <= 1 and d["closure_error_m"] < 0.01
+
+
+def test_unknown_track_is_one_line_error(capsys):
+    rc, _, err = run(capsys, "track", "show", "no-such-track")
+    assert rc != 0 and err.count("\n") == 1 and "no-such-track" in err
+
+
+def test_track_show_downloads_a_named_circuit(tmp_path, monkeypatch, capsys):
+    if not (SHARED / "Monza.csv").exists():
+        pytest.skip("../shared/tracks not present")
+    from test_tracks_download import serve
+
+    monkeypatch.setenv("WINGLAP_CACHE_DIR", str(tmp_path / "cache"))
+    with serve(SHARED) as (url, log):
+        monkeypatch.setenv("WINGLAP_TRACKS_URL", url)
+        rc, out, _ = run(capsys, "track", "show", "Monza", "--json")
+    d = json.loads(out)
+    assert rc == 0 and log == ["/Monza.csv"] and d["name"] == "Monza"
+    assert 5700 < d["length_m"] < 5850 and d["closure_error_m"] < 0.1
+    assert (tmp_path / "cache" / "Monza.csv").exists()
+
+
+def test_solve_json_contract(tmp_path):
+    """The installed console script, end to end, on a coarse grid."""
+    cmd = [sys.executable, "-m", "ocp.cli", "solve", "--track", "synthetic-3100", "--ds", "5", "--json",
+           "--out", str(tmp_path)]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    d = json.loads(p.stdout)
+    for k in ("lap_time_s", "status", "iterations", "solve_wall_s", "n_nodes", "v_max_kmh", "dT_dtheta", "design"):
+        assert k in d
+    assert len(d["dT_dtheta"]) == 15 and d["status"] == "Solve_Succeeded"
+    for f in ("lap.npz", "lap.json", "track_speed.png", "speed.png", "gg.png", "gradient.png"):
+        assert (tmp_path / f).stat().st_size > 1000
