@@ -40,71 +40,36 @@ def _jnp():
     return jnp
 
 
-def _unary(np_name: str, ca_name: str | None = None):
+def _dispatched(np_name: str, ca_name: str | None = None, doc: str = ""):
+    """A function of any arity that calls ``ca.<ca_name>``, ``jnp.<np_name>`` or ``np.<np_name>``."""
     ca_name = ca_name or np_name
 
-    def f(x):
-        b = backend(x)
+    def f(*args):
+        b = backend(*args)
         if b == "casadi":
-            return getattr(ca, ca_name)(x)
+            return getattr(ca, ca_name)(*args)
         if b == "jax":
-            return getattr(_jnp(), np_name)(x)
-        return getattr(np, np_name)(x)
+            return getattr(_jnp(), np_name)(*args)
+        return getattr(np, np_name)(*args)
 
     f.__name__ = np_name
-    f.__doc__ = f"Backend-dispatched {np_name}."
+    f.__doc__ = doc or f"Backend-dispatched {np_name}."
     return f
 
 
-sin = _unary("sin")
-cos = _unary("cos")
-tan = _unary("tan")
-exp = _unary("exp")
-log = _unary("log")
-sqrt = _unary("sqrt")
-tanh = _unary("tanh")
-arctan = _unary("arctan", "atan")
-abs = _unary("abs", "fabs")  # noqa: A001 - deliberate shadowing inside this namespace
-
-
-def arctan2(y, x):
-    b = backend(y, x)
-    if b == "casadi":
-        return ca.atan2(y, x)
-    if b == "jax":
-        return _jnp().arctan2(y, x)
-    return np.arctan2(y, x)
-
-
-def fmax(a, b):
-    """Element-wise maximum (non-smooth at a == b)."""
-    be = backend(a, b)
-    if be == "casadi":
-        return ca.fmax(a, b)
-    if be == "jax":
-        return _jnp().maximum(a, b)
-    return np.maximum(a, b)
-
-
-def fmin(a, b):
-    """Element-wise minimum (non-smooth at a == b)."""
-    be = backend(a, b)
-    if be == "casadi":
-        return ca.fmin(a, b)
-    if be == "jax":
-        return _jnp().minimum(a, b)
-    return np.minimum(a, b)
-
-
-def where(cond, a, b):
-    be = backend(cond, a, b)
-    if be == "casadi":
-        return ca.if_else(cond, a, b)
-    if be == "jax":
-        return _jnp().where(cond, a, b)
-    return np.where(cond, a, b)
-
-
+sin = _dispatched("sin")
+cos = _dispatched("cos")
+tan = _dispatched("tan")
+exp = _dispatched("exp")
+log = _dispatched("log")
+sqrt = _dispatched("sqrt")
+tanh = _dispatched("tanh")
+arctan = _dispatched("arctan", "atan")
+abs = _dispatched("abs", "fabs")  # noqa: A001 - deliberate shadowing inside this namespace
+arctan2 = _dispatched("arctan2", "atan2")
+fmax = _dispatched("maximum", "fmax", "Element-wise maximum (non-smooth at a == b).")
+fmin = _dispatched("minimum", "fmin", "Element-wise minimum (non-smooth at a == b).")
+where = _dispatched("where", "if_else", "Element-wise selection ``cond ? a : b``.")
 def smooth_max0(x, eps):
     """Smooth max(x, 0) = (x + sqrt(x^2 + eps^2)) / 2; error <= eps/2, C-infinity."""
     return 0.5 * (x + sqrt(x * x + eps * eps))

@@ -69,9 +69,10 @@ def test_hand_derivatives_equal_casadi_ad(s3100):
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-10 * max(1.0, np.abs(a).max()))
 
 
-def _fd_check(ocp, base, names, rel=1e-4):
-    """Central differences of tightly converged re-solves, warm-started from the base solution."""
-    warm = ocp._last
+def _fd_check(ocp, base, names, rel=1e-4, cold=False):
+    """Central differences of tightly converged re-solves, warm-started from the base solution
+    (or cold: a warm start can stop ~1e-6 s short of the optimum, which is FD noise on fine grids)."""
+    warm = None if cold else ocp._last
     g = base.dT_dtheta
     rng = REAR_WING.high - REAR_WING.low
     for name in names:
@@ -98,7 +99,7 @@ def test_multiplier_gradient_every_entry_synthetic(s3100):
     r = ocp.solve()
     g = np.abs(r.dT_dtheta)
     names = [n for n, gi in zip(REAR_WING.names, g) if gi > 1e-3 * g.max()]
-    _fd_check(ocp, r, names)
+    _fd_check(ocp, r, names, cold=True)
 
 
 @pytest.mark.slow
@@ -109,7 +110,7 @@ def test_multiplier_gradient_real_track():
     r = ocp.solve()
     g = np.abs(r.dT_dtheta)
     names = [n for n, gi in zip(REAR_WING.names, g) if gi > 1e-3 * g.max()]
-    _fd_check(ocp, r, names)
+    _fd_check(ocp, r, names, cold=True)
 
 
 def test_more_downforce_at_equal_drag_is_never_slower(s3100):
