@@ -11,8 +11,8 @@ so
 
 and the (small) regularisation term ``dR*/dp = grad_x R . dx*/dp`` is the
 parametric sensitivity of the primal solution, obtained here by one adjoint
-solve with the KKT matrix of the active set at the solution (the same system
-Ipopt factorised at its last iteration).  Without this correction the
+solve with the primal-dual KKT matrix at Ipopt's final iterate (the system
+Ipopt factorises, as in sIPOPT).  Without this correction the
 gradient would be that of ``J``, off by about 0.2 % on ``synthetic-3100``.
 """
 from __future__ import annotations
@@ -24,7 +24,6 @@ import scipy.sparse.linalg as spla
 
 from .derivatives import blocks_to_rows
 
-ACTIVE_TOL = 1e-5  # multipliers above this fraction of the largest mark active constraints (inactive ones sit near mu/slack ~ 1e-11)
 
 
 def _csc(M) -> sps.csc_matrix:
@@ -58,21 +57,27 @@ class RegularisationSensitivity:
         return g.ravel(order="F")
 
     def dR_dp(self, x: np.ndarray, p: np.ndarray, lam_g: np.ndarray, lam_x: np.ndarray) -> np.ndarray:
+        """``dR*/dp`` by one adjoint solve with the primal-dual (barrier) KKT matrix at the
+        final interior-point iterate, as sIPOPT does: no active-set threshold.
+
+        Bounds enter as ``Sigma_x = |lam_x| / distance to the bound`` on the Hessian
+        diagonal; inequality rows as ``-distance / |lam_g|`` on the (2,2) block (an
+        inactive row decouples, an active one acts as an equality).
+        """
         tr = self.tr
         H = _csc(self._derivs["hess_lag"](x, p, 1.0, lam_g))
         H = H + sps.triu(H, 1).T
-        _, Jg = self._derivs["jac_g"](x, p)
+        g, Jg = self._derivs["jac_g"](x, p)
+        g = np.array(ca.DM(g)).ravel()
         Jg = _csc(Jg)
         Mx, Mg = self._mixed(x, p, lam_g)
-        scale_g = max(np.abs(lam_g).max(), 1e-300)
-        scale_x = max(np.abs(lam_x).max(), 1e-300)
+        tiny = 1e-300
+        dist_x = np.where(lam_x < 0, x - tr.lbx, tr.ubx - x)
+        sig_x = np.abs(lam_x) / np.maximum(dist_x, tiny)
         eq = tr.lbg == tr.ubg
-        act_g = np.flatnonzero(eq | (np.abs(lam_g) > ACTIVE_TOL * scale_g))
-        free = np.flatnonzero(np.abs(lam_x) <= ACTIVE_TOL * scale_x)
-        A = Jg[act_g][:, free]
-        Hf = H[free][:, free]
-        nA = act_g.size
-        K = sps.bmat([[Hf, A.T], [A, None]], format="csc")
-        rhs = np.concatenate([self.grad_R(x)[free], np.zeros(nA)])
+        dist_g = np.where(lam_g < 0, g - tr.lbg, tr.ubg - g)
+        inv_sig_g = np.where(eq, 0.0, np.maximum(dist_g, 0.0) / np.maximum(np.abs(lam_g), tiny))
+        K = sps.bmat([[H + sps.diags(sig_x), Jg.T], [Jg, sps.diags(-inv_sig_g)]], format="csc")
+        rhs = np.concatenate([self.grad_R(x), np.zeros(g.size)])
         y = spla.splu(K).solve(rhs)
-        return -(y[: free.size] @ Mx[free] + y[free.size:] @ Mg[act_g])
+        return -(y[: x.size] @ Mx + y[x.size:] @ Mg)
