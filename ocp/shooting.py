@@ -79,10 +79,17 @@ class Driver:
     lookahead_min: float = 8.0  # [m] pure-pursuit look-ahead at standstill
     lookahead_time: float = 0.45  # [s] look-ahead growth with speed
     curvature_preview: float = 0.10  # [s] path-curvature feed-forward taken this far ahead
-    yaw_gain: float = 0.06  # [rad per rad/s] steering per yaw-rate error
-    speed_gain: float = 3.0  # [1/s] proportional gain on the speed error
-    speed_preview: float = 0.15  # [s] target speed taken this far ahead
+    yaw_gain: float = 0.15  # [rad per rad/s] steering per yaw-rate error
+    speed_gain: float = 20.0  # [1/s] proportional gain on the speed error
+    speed_preview: float = 0.0  # [s] target speed taken this far ahead
+    wide_deadband: float = 1.0  # [m] predicted offset to the outside of a corner tolerated ...
+    wide_gain: float = 2.0  # [m/s per m] ... beyond which the driver takes speed off the target
     power_band_droop: float = 0.0  # 0: flat power from rpm_shift_down to the limit
+    # slide control (the Pacejka peak is near 0.14 rad; 0.085 rad gives ~93 %, 0.12 rad ~99 %)
+    slip_limit_rear: float = 0.085  # [rad] rear slip angle beyond which the driver counter-steers
+    slip_gain_rear: float = 6.0  # [rad/rad] counter-steer per rad of rear slip beyond the limit
+    slip_limit_front: float = 0.12  # [rad] front slip angle beyond which more steer is taken off
+    slip_gain_front: float = 1.0  # [rad/rad] steer reduction per rad of front slip beyond the limit
     continuous_steering: bool = True  # steering law evaluated at every RK4 stage (else held over the step)
 
 
@@ -136,13 +143,15 @@ def _periodic_smooth(x: np.ndarray, h: float, sigma_m: float) -> np.ndarray:
     return np.fft.irfft(np.fft.rfft(x) * np.exp(-0.5 * (2 * np.pi * k * sigma_m) ** 2), n=M)
 
 
-def reference_line(track, reference="centre", *, grid_ds: float = 2.0, smooth_m: float = 3.0) -> ReferenceLine:
+def reference_line(track, reference="centre", *, grid_ds: float = 2.0, smooth_m: float = 4.0,
+                   edge_margin: float = 1.0, car: CarParams | None = None) -> ReferenceLine:
     """Tabulate the driver's reference line.
 
     ``reference``: ``"centre"``; a :class:`~ocp.results.LapResult` (its racing
     line ``traces['n']``); or a pair ``(s, n)`` of arrays (lateral offset of the
     line along the track's s, periodic).  The racing line is smoothed with a
-    Gaussian of ``smooth_m`` metres before its curvature is taken.
+    Gaussian of ``smooth_m`` metres before its curvature is taken, after being
+    pulled ``edge_margin`` metres inside the car's usable width.
     """
     L = float(track.length)
     M = _grid_size(L, grid_ds)
@@ -163,6 +172,15 @@ def reference_line(track, reference="centre", *, grid_ds: float = 2.0, smooth_m:
             s_r, n_r = reference
             name = "given line"
         n_ref = np.interp(s, np.asarray(s_r, float), np.asarray(n_r, float), period=L)
+        # keep the line edge_margin inside the car's usable width (scaled towards the centre,
+        # so it stays smooth): a line that touches the edges, as the OCP's does, leaves a
+        # tracking driver no room for error
+        half = default_car().half_width if car is None else car.half_width
+        hi = np.maximum(wl - half, 1e-3)
+        lo = np.maximum(wr - half, 1e-3)
+        scale = np.where(n_ref >= 0, np.maximum(hi - edge_margin, 0.0) / hi,
+                         np.maximum(lo - edge_margin, 0.0) / lo)
+        n_ref = np.clip(n_ref * scale, -(lo - edge_margin), hi - edge_margin)
         n_ref = _periodic_smooth(n_ref, h, smooth_m)
     dn = (np.roll(n_ref, -1) - np.roll(n_ref, 1)) / (2 * h)
     g = 1.0 - n_ref * kc
@@ -249,9 +267,12 @@ def _build(car: CarParams, wing_fn: Callable, drv: Driver, itg: Integrator, M: i
                 b = vehicle.body_dynamics(car, vx, z[0], r, z[1], Fx, CLA, CDA, beta)
                 return jnp.stack([b["vy_dot"] / 10.0, b["r_dot"]])
 
-            z = jnp.stack([jnp.zeros_like(vx), l * r / vx])
-            for _ in range(8):
-                z = z - jnp.linalg.solve(jax.jacfwd(res)(z), res(z))
+            # start from zero rear slip (vy = b r) and the kinematic steer; damped Newton steps
+            z = jnp.stack([car.b * r, l * r / vx])
+            cap = jnp.array([0.5, 0.02])
+            for _ in range(16):
+                dz = jnp.linalg.solve(jax.jacfwd(res)(z), res(z))
+                z = z - jnp.clip(dz, -cap, cap)
             return z[0], z[1]
 
         def steer(y):
@@ -265,6 +286,13 @@ def _build(car: CarParams, wing_fn: Callable, drv: Driver, itg: Integrator, M: i
             k_ff = _lookup(table[:, C["kappa_line"]], s + drv.curvature_preview * vx, h, M)
             k_cmd = k_ff + 2.0 * (-e - Ld * jnp.sin(course)) / (Ld * Ld)
             delta_cmd = l * k_cmd + drv.yaw_gain * (v * k_cmd - r)
+            if drv.slip_gain_rear or drv.slip_gain_front:
+                # counter-steer when an axle's slip angle passes the limit (a driver catching a slide)
+                a_f, a_r = vehicle.slip_angles(car, vx, vy, r, delta_cmd)
+                eps, lr, lf = 0.005, drv.slip_limit_rear, drv.slip_limit_front
+                over_r = xp.smooth_max0(a_r - lr, eps) - xp.smooth_max0(-a_r - lr, eps)
+                over_f = xp.smooth_max0(a_f - lf, eps) - xp.smooth_max0(-a_f - lf, eps)
+                delta_cmd = delta_cmd - drv.slip_gain_rear * over_r - drv.slip_gain_front * over_f
             return _sclip(delta_cmd, -car.delta_max, car.delta_max, 0.005)
 
         def rhs(y, delta, Fx):
@@ -285,7 +313,17 @@ def _build(car: CarParams, wing_fn: Callable, drv: Driver, itg: Integrator, M: i
             delta_hold = None if drv.continuous_steering else delta
             # -- longitudinal: feed-forward + P on the target speed, previewed
             tgt = _lookup(spd, s + drv.speed_preview * vx, h, M)
-            Fx_cmd = resist(vx) + m * (vx * tgt[1] + drv.speed_gain * (tgt[0] - vx))
+            v_cmd = tgt[0]
+            if drv.wide_gain:
+                # running wide: the predicted offset from the line towards the outside of the
+                # corner, beyond a dead band, takes speed off the target
+                e = (n - row[C["n_ref"]]) * jnp.cos(row[C["chi_ref"]])
+                course = xi + jnp.arctan(vy / vx) - row[C["chi_ref"]]
+                Ld = drv.lookahead_min + drv.lookahead_time * vx
+                e_pred = e + Ld * jnp.sin(course)
+                wide = -e_pred * jnp.tanh(row[C["kappa_line"]] / 2e-3)
+                v_cmd = v_cmd - drv.wide_gain * xp.smooth_max0(wide - drv.wide_deadband, 0.2)
+            Fx_cmd = resist(vx) + m * (vx * tgt[1] + drv.speed_gain * (v_cmd - vx))
             # -- limits: engine in gear, traction cap, brakes, friction ellipse left per axle
             b0 = vehicle.body_dynamics(car, vx, vy, r, delta, Fx_prev, CLA, CDA, beta)
             mu_f = vehicle.peak_mu(car, b0["Fz_front"]) * b0["Fz_front"]
@@ -415,7 +453,8 @@ class ShootingLap:
 
     def __init__(self, track, reference="centre", *, model: str | AeroModel = DEFAULT_LAP_MODEL,
                  car: CarParams | None = None, driver: Driver | None = None,
-                 integrator: Integrator | None = None, wing_fn: Callable | None = None):
+                 integrator: Integrator | None = None, wing_fn: Callable | None = None,
+                 edge_margin: float = 1.0):
         if isinstance(track, str):
             from tracks import load_track
 
@@ -426,7 +465,8 @@ class ShootingLap:
         self.car = car or default_car()
         self.driver = driver or Driver()
         self.integrator = itg = integrator or Integrator()
-        self.line = reference_line(track, reference, grid_ds=itg.grid_ds)
+        self.line = reference_line(track, reference, grid_ds=itg.grid_ds, edge_margin=edge_margin,
+                                   car=self.car)
         if wing_fn is None:
             mdl = self.model
 
