@@ -722,3 +722,27 @@ def export_c(out_dir: str | Path, track="synthetic-3100", ds: float = 2.0,
         lap_rules=LAP_RULES if nlp else "")
     _write(out / "Makefile", mk, written, "makefile")
     return written
+
+
+# -- for the command line (`winglap export-c`) ------------------------------------------------
+def export_summary(written: dict) -> dict:
+    """The JSON object of ``winglap export-c --json``: output dir, files and their sizes [bytes]."""
+    paths = {k: Path(v) for k, v in written.items()}
+    out_dir = Path(os.path.commonpath([str(p.parent) for p in paths.values()]))
+    return {
+        "out_dir": str(out_dir),
+        "files": {k: str(p) for k, p in paths.items()},
+        "bytes": {k: p.stat().st_size for k, p in paths.items()},
+        "nlp": "lap_c" in paths,
+        "build": f"make -C {out_dir}",
+    }
+
+
+def export_text(d: dict) -> str:
+    """Human-readable summary of :func:`export_summary`."""
+    lines = [f"wrote {len(d['files'])} files to {d['out_dir']}:"]
+    for k, p in d["files"].items():
+        lines.append(f"  {Path(p).name:24s} {d['bytes'][k] / 1e3:10.1f} kB")
+    lines.append(f"build with: {d['build']}  (needs only a C compiler; see winglap.h"
+                 + (" and winglap_lap.h)" if d["nlp"] else ")"))
+    return "\n".join(lines)
