@@ -130,14 +130,21 @@ def nlp_derivative_functions(tr: Transcription, car) -> dict:
     # p enters only through the 3 car-aero values a(p): d(grad_x L)/dp = d(grad_x L)/da . da/dp
     Lk_a = ca.Function("node_Lxa", [z, kap, aero, sigma, lam, mu],
                        [ca.jacobian(ca.gradient(Lk, z), aero),
-                        ca.jacobian(fs, aero), ca.jacobian(path, aero)]).expand()
-    Lxa, fsa, patha = Lk_a.map(N)(W, K, aero_p, lam_f, lam_d + shift_right(lam_d), Lg[5:, :])
+                        ca.jacobian(fs, aero), ca.jacobian(path, aero),
+                        ca.gradient(Lk, aero), ca.hessian(Lk, aero)[0]]).expand()
+    Lxa, fsa, patha, La, Laa = Lk_a.map(N)(W, K, aero_p, lam_f, lam_d + shift_right(lam_d), Lg[5:, :])
     # mapped outputs are horizontally stacked (rows x 3N); node k occupies columns 3k..3k+2
     Lxa = ca.reshape(ca.densify(Lxa), 7, 3 * N)
     ga = ca.vertcat(-0.5 * h * (ca.densify(fsa) + shift_left_blocks(ca.densify(fsa), 3)), ca.densify(patha))
     a_p = ca.jacobian(aero_p, p)
-    dp = ca.Function("nlp_dp", [w, p, lam_f, lam_g], [Lxa, ga, a_p],
-                     ["x", "p", "lam_f", "lam_g"], ["Lxa", "ga", "a_p"])
+    # second derivative of the Lagrangian in p: a_p' L_aa a_p + sum_i L_a_i hess(a_i)
+    La_sum = ca.sum2(La)
+    Laa_sum = ca.reshape(ca.sum2(ca.reshape(ca.densify(Laa), 9, N)), 3, 3)
+    Lpp = a_p.T @ Laa_sum @ a_p
+    for i in range(3):
+        Lpp = Lpp + La_sum[i] * ca.hessian(aero_p[i], p)[0]
+    dp = ca.Function("nlp_dp", [w, p, lam_f, lam_g], [Lxa, ga, a_p, Lpp],
+                     ["x", "p", "lam_f", "lam_g"], ["Lxa", "ga", "a_p", "Lpp"])
     return {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess_lag, "_dp": dp}
 
 

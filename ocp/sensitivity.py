@@ -43,7 +43,7 @@ class RegularisationSensitivity:
     def _mixed(self, x, p, lam_g):
         """d(grad_x L)/dp (7N x np) and dg/dp (8N x np), through the 3 car-aero values."""
         N = self.tr.N
-        Lxa, ga, a_p = (np.array(ca.DM(m).full()) for m in self._derivs["_dp"](x, p, 1.0, lam_g))
+        Lxa, ga, a_p, _ = (np.array(ca.DM(m).full()) for m in self._derivs["_dp"](x, p, 1.0, lam_g))
         return blocks_to_rows(Lxa, 7, N) @ a_p, blocks_to_rows(ga, 8, N) @ a_p
 
     def grad_R(self, x: np.ndarray) -> np.ndarray:
@@ -56,13 +56,13 @@ class RegularisationSensitivity:
                 g[row] = 2 * r * (2 * u - np.roll(u, 1) - np.roll(u, -1))
         return g.ravel(order="F")
 
-    def dR_dp(self, x: np.ndarray, p: np.ndarray, lam_g: np.ndarray, lam_x: np.ndarray) -> np.ndarray:
-        """``dR*/dp`` by one adjoint solve with the primal-dual (barrier) KKT matrix at the
-        final interior-point iterate, as sIPOPT does: no active-set threshold.
+    def _kkt(self, x, p, lam_g, lam_x):
+        """The primal-dual KKT matrix at the final interior-point iterate, as sIPOPT uses it.
 
         Bounds enter as ``Sigma_x = |lam_x| / distance to the bound`` on the Hessian
         diagonal; inequality rows as ``-distance / |lam_g|`` on the (2,2) block (an
-        inactive row decouples, an active one acts as an equality).
+        inactive row decouples, an active one acts as an equality): no active-set
+        threshold.
         """
         tr = self.tr
         H = _csc(self._derivs["hess_lag"](x, p, 1.0, lam_g))
@@ -70,7 +70,6 @@ class RegularisationSensitivity:
         g, Jg = self._derivs["jac_g"](x, p)
         g = np.array(ca.DM(g)).ravel()
         Jg = _csc(Jg)
-        Mx, Mg = self._mixed(x, p, lam_g)
         tiny = 1e-300
         dist_x = np.where(lam_x < 0, x - tr.lbx, tr.ubx - x)
         sig_x = np.abs(lam_x) / np.maximum(dist_x, tiny)
@@ -78,6 +77,26 @@ class RegularisationSensitivity:
         dist_g = np.where(lam_g < 0, g - tr.lbg, tr.ubg - g)
         inv_sig_g = np.where(eq, 0.0, np.maximum(dist_g, 0.0) / np.maximum(np.abs(lam_g), tiny))
         K = sps.bmat([[H + sps.diags(sig_x), Jg.T], [Jg, sps.diags(-inv_sig_g)]], format="csc")
-        rhs = np.concatenate([self.grad_R(x), np.zeros(g.size)])
-        y = spla.splu(K).solve(rhs)
-        return -(y[: x.size] @ Mx + y[x.size:] @ Mg)
+        return spla.splu(K)
+
+    def analyse(self, x, p, lam_g, lam_x, hessian: bool = False):
+        """``(dR*/dp, d2J*/dp2 or None)`` from one factorisation of the KKT matrix.
+
+        ``d2J*/dp2 = L_pp - B' K^-1 B`` with ``B = [L_xp; g_p]`` is the reduced
+        Hessian of the optimal objective (the lap-time Hessian up to the small
+        regularisation's second-order share), for Newton steps on the design.
+        """
+        lu = self._kkt(x, p, lam_g, lam_x)
+        Lxa, ga, a_p, Lpp = (np.array(ca.DM(m).full()) for m in self._derivs["_dp"](x, p, 1.0, lam_g))
+        N = self.tr.N
+        B = np.vstack([blocks_to_rows(Lxa, 7, N) @ a_p, blocks_to_rows(ga, 8, N) @ a_p])
+        y = lu.solve(np.concatenate([self.grad_R(x), np.zeros(B.shape[0] - x.size)]))
+        dR = -(y @ B)
+        if not hessian:
+            return dR, None
+        Hred = Lpp - B.T @ lu.solve(B)
+        return dR, 0.5 * (Hred + Hred.T)
+
+    def dR_dp(self, x: np.ndarray, p: np.ndarray, lam_g: np.ndarray, lam_x: np.ndarray) -> np.ndarray:
+        """``dR*/dp`` by one adjoint solve with the primal-dual KKT matrix (see :meth:`_kkt`)."""
+        return self.analyse(x, p, lam_g, lam_x)[0]

@@ -186,6 +186,7 @@ class LapOCP:
                 f"{viol:.2e} ({name}) at s = {s_w:.1f} m",
                 status, s_w, stats)
         self._last = Warm(x, np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel())
+        self._last_theta = theta
         if self.free_design:
             theta_opt = self.space.denormalise(np.clip(self._last.x[7 * self.tr.N:], 0, 1))
             grad = self._design_gradient_free()
@@ -220,6 +221,22 @@ class LapOCP:
             self._sens = RegularisationSensitivity(self.tr, self._derivs)
         dR = self._sens.dR_dp(x, theta, np.array(sol["lam_g"]).ravel(), np.array(sol["lam_x"]).ravel())
         return (-lam_p - dR) * self.tr.T_ref
+
+    def design_hessian(self) -> np.ndarray:
+        """d2T*/dtheta2 [s per unit^2] at the last solution (fixed-design OCP).
+
+        The reduced Hessian of the optimal objective from one factorisation of the
+        primal-dual KKT matrix (:mod:`ocp.sensitivity`), times T_ref.  It leaves out
+        the second-order share of the small regularisation, so it is exact up to
+        that share (~0.1 %): enough for Newton steps on the design.
+        """
+        if self.free_design or not self.hand_derivatives or self._last is None:
+            raise RuntimeError("design_hessian needs a solved fixed-design OCP with symbolic aero")
+        if self._sens is None:
+            self._sens = RegularisationSensitivity(self.tr, self._derivs)
+        last = self._last
+        _, H = self._sens.analyse(last.x, self._last_theta, last.lam_g, last.lam_x, hessian=True)
+        return H * self.tr.T_ref
 
     def _design_gradient_free(self) -> np.ndarray:
         """For the simultaneous NLP: dT/dtheta is the reduced gradient on the design block

@@ -1,0 +1,266 @@
+"""Design optimisation: the L/D-max wing and the lap-time-optimal wing.
+
+* :func:`ld_max` maximises the wing's CLA/CDA over the design box (L-BFGS-B
+  with the exact CasADi gradient).
+* :func:`lap_optimal_outer` minimises the OCP lap time over the box with
+  L-BFGS-B in normalised coordinates; every function value and gradient is one
+  OCP solve (warm-started from the previous one) and its multiplier gradient.
+* :func:`lap_optimal_simultaneous` solves one NLP in which the design is a
+  bounded decision variable beside the trajectory.
+
+Each records a history (design, gradient, lap time, aero per iteration) that
+a study writes as it goes, so an interrupted run keeps what it computed.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import minimize
+
+from aero import AeroModel, get_model
+
+from .solve import LapOCP, SolveError
+
+
+@dataclass
+class History:
+    """One row per OCP solve of an optimisation (SPEC section 8 *_history arrays)."""
+
+    design: list = field(default_factory=list)  # (15,) physical
+    gradient: list = field(default_factory=list)  # dT/dtheta (15,)
+    lap: list = field(default_factory=list)
+    cla: list = field(default_factory=list)  # wing CLA
+    cda: list = field(default_factory=list)
+    cop: list = field(default_factory=list)
+    wall: list = field(default_factory=list)  # cumulative wall time [s]
+    iterations: list = field(default_factory=list)  # Ipopt iterations of each solve
+
+    def append(self, res, model: AeroModel, t0: float) -> None:
+        self.design.append(np.asarray(res.design, float).copy())
+        self.gradient.append(np.asarray(res.dT_dtheta, float).copy())
+        self.lap.append(res.lap_time)
+        cla, cda, cop = model.evaluate(res.design)
+        self.cla.append(cla)
+        self.cda.append(cda)
+        self.cop.append(cop)
+        self.wall.append(time.perf_counter() - t0)
+        self.iterations.append(res.iterations)
+
+    def __len__(self) -> int:
+        return len(self.lap)
+
+    def to_json(self) -> dict:
+        return {k: np.asarray(v).tolist() for k, v in self.__dict__.items()}
+
+    @classmethod
+    def from_json(cls, d: dict) -> "History":
+        h = cls()
+        for k, v in d.items():
+            setattr(h, k, [np.asarray(x) if isinstance(x, list) else x for x in v])
+        return h
+
+
+def ld_max(model: str | AeroModel, theta0=None) -> np.ndarray:
+    """The L/D-max wing from ``theta0`` (default baseline), L-BFGS-B with the exact gradient."""
+    model = get_model(model)
+    sp = model.space
+    th = ca.SX.sym("theta", len(sp))
+    w = model.wing(th)
+    neg = -w.CLA / w.CDA
+    F = ca.Function("neg_ld", [th], [neg, ca.gradient(neg, th)])
+
+    def fg(x):
+        f, g = F(x)
+        return float(f), np.array(g).ravel()
+
+    x0 = sp.baseline if theta0 is None else sp.validate(theta0)
+    r = minimize(fg, x0, jac=True, method="L-BFGS-B", bounds=sp.bounds,
+                 options=dict(ftol=1e-15, gtol=1e-12, maxiter=1000))
+    if not r.success:
+        raise RuntimeError(f"L/D maximisation did not converge: {r.message}")
+    return sp.validate(r.x)
+
+
+@dataclass
+class OuterResult:
+    theta: np.ndarray
+    lap: float
+    result: object  # LapResult at the optimum
+    history: History
+    n_solves: int
+    wall_s: float
+    message: str
+
+
+def lap_optimal_outer(ocp: LapOCP, theta0=None, *, max_solves: int = 40, gtol: float = 1e-5,
+                      history: History | None = None, on_solve: Callable | None = None,
+                      progress: bool = True, ftol: float = 1e-10) -> OuterResult:
+    """Minimise the lap time over the design box (L-BFGS-B in normalised coordinates).
+
+    Each evaluation is one OCP solve warm-started from the previous solution;
+    its multiplier gradient is the gradient.  ``on_solve(history)`` is called
+    after every solve (a study writes its history file there).
+    """
+    sp = ocp.space
+    scale = sp.high - sp.low
+    theta0 = sp.baseline if theta0 is None else sp.validate(theta0)
+    hist = history if history is not None else History()
+    t0 = time.perf_counter() - (hist.wall[-1] if len(hist) else 0.0)
+    cache: dict[bytes, object] = {}
+    best = {"res": None}
+
+    def evaluate(z):
+        key = np.asarray(z, float).tobytes()
+        if key in cache:
+            return cache[key]
+        theta = sp.denormalise(np.clip(z, 0.0, 1.0))
+        try:
+            res = ocp.solve(theta, warm=len(hist) > 0 and ocp._last is not None)
+        except SolveError:
+            res = ocp.solve(theta)  # cold retry; a second failure propagates
+        hist.append(res, ocp.model, t0)
+        if best["res"] is None or res.lap_time < best["res"].lap_time:
+            best["res"] = res
+        if progress:
+            gz = res.dT_dtheta * scale
+            print(f"  solve {len(hist):3d}: lap {res.lap_time:.4f} s  |dT/dz| {np.linalg.norm(gz):.3e} s  "
+                  f"({res.iterations} it, {hist.wall[-1]:.1f} s elapsed)", file=sys.stderr, flush=True)
+        if on_solve is not None:
+            on_solve(hist)
+        cache[key] = (res.lap_time, res.dT_dtheta * scale)
+        return cache[key]
+
+    r = minimize(evaluate, sp.normalise(theta0), jac=True, method="L-BFGS-B",
+                 bounds=[(0.0, 1.0)] * len(sp),
+                 options=dict(maxfun=max_solves, gtol=gtol, ftol=ftol, maxcor=20))
+    res = best["res"]
+    return OuterResult(theta=res.design, lap=res.lap_time, result=res, history=hist,
+                       n_solves=len(hist), wall_s=time.perf_counter() - t0, message=str(r.message))
+
+
+def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: float = 1e-4,
+                       history: History | None = None, on_solve: Callable | None = None,
+                       progress: bool = True, radius: float = 0.5, min_gain_s: float = 1e-5) -> OuterResult:
+    """Minimise the lap time over the design box by a projected trust-region Newton method.
+
+    Works in normalised coordinates z in [0, 1]^n.  Every iterate costs one OCP
+    solve (warm-started from the previous one); the gradient is the multiplier
+    gradient and the Hessian the reduced Hessian of the same KKT system
+    (:meth:`LapOCP.design_hessian`), so the outer loop converges like Newton's
+    method instead of building curvature from many solves.  Variables at a
+    bound whose gradient pushes outward are held there; the step on the others
+    solves ``(H_FF + mu I) p = -g_F`` with the Levenberg shift ``mu`` that keeps
+    it in the trust region.  Stops when the projected gradient is below ``gtol``
+    seconds per full design range, or the model predicts less than
+    ``min_gain_s`` seconds from the next step.
+    """
+    sp = ocp.space
+    D = sp.high - sp.low
+    theta0 = sp.baseline if theta0 is None else sp.validate(theta0)
+    hist = history if history is not None else History()
+    t0 = time.perf_counter() - (hist.wall[-1] if len(hist) else 0.0)
+    n = len(sp)
+
+    def evaluate(z):
+        theta = sp.denormalise(np.clip(z, 0.0, 1.0))
+        try:
+            res = ocp.solve(theta, warm=ocp._last is not None)
+        except SolveError:
+            res = ocp.solve(theta)
+        H = ocp.design_hessian() * np.outer(D, D)
+        hist.append(res, ocp.model, t0)
+        if on_solve is not None:
+            on_solve(hist)
+        return res, res.dT_dtheta * D, H
+
+    def projected(z, g):
+        pg = g.copy()
+        pg[(z <= 0.0) & (g > 0)] = 0.0
+        pg[(z >= 1.0) & (g < 0)] = 0.0
+        return pg
+
+    z = sp.normalise(theta0)
+    res, g, H = evaluate(z)
+    best = res
+    message = "maximum number of solves reached"
+    while len(hist) < max_solves:
+        pg = projected(z, g)
+        if progress:
+            print(f"  solve {len(hist):3d}: lap {res.lap_time:.5f} s  |proj dT/dz| {np.abs(pg).max():.2e} s  "
+                  f"radius {radius:.3f}  ({res.iterations} it, {hist.wall[-1]:.1f} s elapsed)",
+                  file=sys.stderr, flush=True)
+        if np.abs(pg).max() < gtol:
+            message = f"projected gradient below {gtol:g} s per design range"
+            break
+        step = _box_newton_step(z, g, H, pg != 0.0, radius)
+        z_new = np.clip(z + step, 0.0, 1.0)
+        step = z_new - z
+        pred = -(g @ step + 0.5 * step @ H @ step)
+        if pred <= min_gain_s or np.linalg.norm(step) < 1e-10:
+            message = f"predicted gain below {min_gain_s:g} s"
+            break
+        res_new, g_new, H_new = evaluate(z_new)
+        rho = (res.lap_time - res_new.lap_time) / pred
+        if rho > 0.1:
+            z, res, g, H = z_new, res_new, g_new, H_new
+            if res.lap_time < best.lap_time:
+                best = res
+            if rho > 0.75 and np.linalg.norm(step) > 0.8 * radius:
+                radius = min(2.0 * radius, 2.0)
+        else:
+            radius = 0.25 * np.linalg.norm(step)
+    return OuterResult(theta=best.design, lap=best.lap_time, result=best, history=hist,
+                       n_solves=len(hist), wall_s=time.perf_counter() - t0, message=message)
+
+
+def _box_newton_step(z, g, H, free, radius):
+    """A trust-region Newton step on the free variables that stays in [0, 1]^n.
+
+    Variables that the step would push through a bound are fixed at that bound
+    and the step recomputed (a few passes); if the model still does not
+    decrease, the projected steepest-descent (Cauchy) step is taken instead.
+    """
+    n = z.size
+    free = free.copy()
+    fixed = np.zeros(n)
+    for _ in range(n + 1):
+        p = fixed.copy()
+        if free.any():
+            Hf = H[np.ix_(free, free)]
+            rhs = -(g[free] + H[np.ix_(free, ~free)] @ fixed[~free])
+            scale = max(1.0, np.abs(Hf).max())
+            mu = max(0.0, -float(np.linalg.eigvalsh(Hf).min())) + 1e-9 * scale
+            for _ in range(80):
+                p[free] = np.linalg.solve(Hf + mu * np.eye(int(free.sum())), rhs)
+                if np.linalg.norm(p) <= radius:
+                    break
+                mu = 2.0 * mu + 1e-3 * scale
+        hit = free & ((z + p < 0.0) | (z + p > 1.0))
+        if not hit.any():
+            break
+        fixed[hit] = np.clip(z[hit] + p[hit], 0.0, 1.0) - z[hit]
+        free &= ~hit
+    if -(g @ p + 0.5 * p @ H @ p) > 0:
+        return p
+    d = -g * (((z > 0) | (g < 0)) & ((z < 1) | (g > 0)))
+    curv = d @ H @ d
+    t = radius / max(np.linalg.norm(d), 1e-300)
+    if curv > 0:
+        t = min(t, (d @ d) / curv)
+    return np.clip(z + t * d, 0.0, 1.0) - z
+
+
+def lap_optimal_simultaneous(track, ds: float, model: str | AeroModel, theta0=None, car=None,
+                             ipopt=None):
+    """One NLP with the design as bounded decision variable; returns (LapResult, wall_s)."""
+    t0 = time.perf_counter()
+    ocp = LapOCP(track, ds, model, car, free_design=True, ipopt=ipopt)
+    res = ocp.solve(theta0)
+    return res, time.perf_counter() - t0
