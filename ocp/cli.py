@@ -128,6 +128,15 @@ def _solve_text(d: dict) -> str:
     return "\n".join(lines)
 
 
+# -- wedge ----------------------------------------------------------------
+def cmd_wedge(args) -> None:
+    from studies.wedge import run_wedge, table
+
+    s = run_wedge(args.track, args.out, ds=args.ds, model=args.aero, max_solves=args.max_solves,
+                  resume=args.resume, animation=not args.no_animation)
+    _emit(args, s, table)
+
+
 # -- parser ---------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     from aero import DEFAULT_LAP_MODEL, model_names
@@ -162,6 +171,16 @@ def build_parser() -> argparse.ArgumentParser:
     so.add_argument("--out", default=None, metavar="DIR", help="write lap.npz, lap.json and plots here")
     common(so)
     so.set_defaults(func=cmd_solve)
+    we = sub.add_parser("wedge", help="L/D-max wing versus lap-time-optimal wing")
+    we.add_argument("--track", required=True, metavar="T")
+    we.add_argument("--out", default="wedge-out", metavar="DIR")
+    we.add_argument("--ds", type=float, default=2.0, help="grid step [m] (default 2.0)")
+    we.add_argument("--aero", default=DEFAULT_LAP_MODEL)
+    we.add_argument("--max-solves", type=int, default=25, help="outer-loop OCP solves at most")
+    we.add_argument("--resume", action="store_true", help="continue from DIR/history.json")
+    we.add_argument("--no-animation", action="store_true")
+    common(we)
+    we.set_defaults(func=cmd_wedge)
     return p
 
 

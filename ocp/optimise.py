@@ -147,7 +147,8 @@ def lap_optimal_outer(ocp: LapOCP, theta0=None, *, max_solves: int = 40, gtol: f
 
 def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: float = 1e-4,
                        history: History | None = None, on_solve: Callable | None = None,
-                       progress: bool = True, radius: float = 0.5, min_gain_s: float = 1e-5) -> OuterResult:
+                       progress: bool = True, radius: float = 0.5, min_gain_s: float = 1e-5,
+                       objective: str = "lap") -> OuterResult:
     """Minimise the lap time over the design box by a projected trust-region Newton method.
 
     Works in normalised coordinates z in [0, 1]^n.  Every iterate costs one OCP
@@ -160,6 +161,11 @@ def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: 
     it in the trust region.  Stops when the projected gradient is below ``gtol``
     seconds per full design range, or the model predicts less than
     ``min_gain_s`` seconds from the next step.
+
+    ``objective="lap"`` minimises the lap time T*(theta) (gradient dT*/dtheta);
+    ``objective="nlp"`` minimises the NLP objective J* = T* + regularisation
+    (gradient -lam_p, Hessian exact): the same problem the simultaneous NLP
+    solves, so the two can be compared to solver accuracy.
     """
     sp = ocp.space
     D = sp.high - sp.low
@@ -168,17 +174,27 @@ def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: 
     t0 = time.perf_counter() - (hist.wall[-1] if len(hist) else 0.0)
     n = len(sp)
 
+    if objective not in ("lap", "nlp"):
+        raise ValueError(f"objective must be 'lap' or 'nlp', got {objective!r}")
+
+    accepted = {"warm": None}  # trials start from the accepted iterate's solution, not the last trial's
+
     def evaluate(z):
         theta = sp.denormalise(np.clip(z, 0.0, 1.0))
         try:
-            res = ocp.solve(theta, warm=ocp._last is not None)
+            res = ocp.solve(theta, warm=accepted["warm"]) if accepted["warm"] is not None else ocp.solve(theta)
         except SolveError:
             res = ocp.solve(theta)
+        res._warm = ocp._last
         H = ocp.design_hessian() * np.outer(D, D)
         hist.append(res, ocp.model, t0)
         if on_solve is not None:
             on_solve(hist)
-        return res, res.dT_dtheta * D, H
+        g = res.dT_dtheta if objective == "lap" else res.dJ_dtheta
+        return res, g * D, H
+
+    def value(res):
+        return res.lap_time if objective == "lap" else res.objective
 
     def projected(z, g):
         pg = g.copy()
@@ -188,6 +204,7 @@ def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: 
 
     z = sp.normalise(theta0)
     res, g, H = evaluate(z)
+    accepted["warm"] = res._warm
     best = res
     message = "maximum number of solves reached"
     while len(hist) < max_solves:
@@ -203,14 +220,18 @@ def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: 
         z_new = np.clip(z + step, 0.0, 1.0)
         step = z_new - z
         pred = -(g @ step + 0.5 * step @ H @ step)
-        if pred <= min_gain_s or np.linalg.norm(step) < 1e-10:
-            message = f"predicted gain below {min_gain_s:g} s"
+        if np.linalg.norm(step) < 1e-10:
+            message = "step below 1e-10 (converged to the solver's accuracy)"
+            break
+        if pred <= min_gain_s and np.linalg.norm(step) < 0.99 * radius:
+            message = f"full Newton step predicts less than {min_gain_s:g} s"
             break
         res_new, g_new, H_new = evaluate(z_new)
-        rho = (res.lap_time - res_new.lap_time) / pred
+        rho = (value(res) - value(res_new)) / pred
         if rho > 0.1:
             z, res, g, H = z_new, res_new, g_new, H_new
-            if res.lap_time < best.lap_time:
+            accepted["warm"] = res._warm
+            if value(res) < value(best):
                 best = res
             if rho > 0.75 and np.linalg.norm(step) > 0.8 * radius:
                 radius = min(2.0 * radius, 2.0)
@@ -223,9 +244,12 @@ def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: 
 def _box_newton_step(z, g, H, free, radius):
     """A trust-region Newton step on the free variables that stays in [0, 1]^n.
 
-    Variables that the step would push through a bound are fixed at that bound
-    and the step recomputed (a few passes); if the model still does not
-    decrease, the projected steepest-descent (Cauchy) step is taken instead.
+    The Newton step uses the absolute eigenvalues of the free Hessian (with a
+    floor), so negative or flat curvature does not stall the others, and is
+    scaled into the trust region.  Variables that the step would push through a
+    bound are fixed at that bound and the step recomputed (a few passes); if the
+    model still does not decrease, the projected steepest-descent (Cauchy) step
+    is taken instead.
     """
     n = z.size
     free = free.copy()
@@ -235,13 +259,14 @@ def _box_newton_step(z, g, H, free, radius):
         if free.any():
             Hf = H[np.ix_(free, free)]
             rhs = -(g[free] + H[np.ix_(free, ~free)] @ fixed[~free])
-            scale = max(1.0, np.abs(Hf).max())
-            mu = max(0.0, -float(np.linalg.eigvalsh(Hf).min())) + 1e-9 * scale
-            for _ in range(80):
-                p[free] = np.linalg.solve(Hf + mu * np.eye(int(free.sum())), rhs)
-                if np.linalg.norm(p) <= radius:
-                    break
-                mu = 2.0 * mu + 1e-3 * scale
+            lam, V = np.linalg.eigh(Hf)
+            # |eigenvalues| with a floor: negative or flat curvature directions still get a
+            # full-length step (bounded by the trust region) instead of shrinking all others
+            lam = np.maximum(np.abs(lam), 1e-6 * max(np.abs(lam).max(), 1e-12))
+            p[free] = V @ ((V.T @ rhs) / lam)
+            norm = np.linalg.norm(p[free])
+            if norm > radius:
+                p[free] *= radius / norm
         hit = free & ((z + p < 0.0) | (z + p > 1.0))
         if not hit.any():
             break

@@ -29,6 +29,7 @@ class LapResult:
     free_design: bool = False
     objective: float = float("nan")  # lap time + control-rate regularisation [s]
     gradient_wall_s: float = 0.0  # time spent on dT/dtheta after the solve [s]
+    dJ_dtheta: np.ndarray | None = field(default=None, repr=False)  # -lam_p: gradient of the NLP objective [s/unit]
 
     @property
     def v_max_kmh(self) -> float:
@@ -61,7 +62,7 @@ class LapResult:
     def save(self, path: str | Path) -> Path:
         """Write an ``.npz`` with the traces and a JSON header of everything else."""
         path = Path(path)
-        meta = {k: v for k, v in asdict(self).items() if k not in ("traces", "design", "dT_dtheta")}
+        meta = {k: v for k, v in asdict(self).items() if k not in ("traces", "design", "dT_dtheta", "dJ_dtheta")}
         arrays = {f"trace_{k}": np.asarray(v) for k, v in self.traces.items()}
         np.savez(path, meta=json.dumps(meta, default=float), design=self.design,
                  dT_dtheta=self.dT_dtheta, **arrays)

@@ -199,6 +199,8 @@ class LapOCP:
         res = self._result(x, theta_opt, grad, stats, wall, opts_warm)
         res.objective = float(sol["f"]) * self.tr.T_ref
         res.gradient_wall_s = grad_wall
+        if not self.free_design:
+            res.dJ_dtheta = -np.array(sol["lam_p"]).ravel() * self.tr.T_ref
         return res
 
     def _warm(self):

@@ -1,0 +1,72 @@
+"""The wedge study: L/D-max wing versus lap-optimal wing (issue: design studies)."""
+import json
+
+import numpy as np
+import pytest
+
+from aero import REAR_WING, get_model
+from ocp.optimise import ld_max
+from ocp.wedge_results import ResultsFileError, check_schema, load_wedge
+from studies.wedge import run_wedge, table
+
+
+@pytest.fixture(scope="module")
+def wedge(tmp_path_factory):
+    out = tmp_path_factory.mktemp("wedge")
+    return out, run_wedge("synthetic-3100", out, ds=8.0, animation=False)
+
+
+def test_ld_max_is_the_reference_optimum():
+    s = get_model("seed").summary(ld_max("seed"))
+    assert round(s["L_over_D"], 2) == 21.26
+
+
+def test_the_finding_on_synthetic_3100(wedge):
+    """SPEC 9 asks whether the lap-optimal wing differs from the L/D-max wing (higher CLA and CDA,
+    lower L/D, faster). On this model (seed-incar, no stall in the surrogate) it does, by seconds:
+    this pins the finding so a regression is noticed."""
+    _, s = wedge
+    w = s["wings"]
+    assert w["lap_opt"]["CLA"] > w["ld_max"]["CLA"] > w["baseline"]["CLA"]
+    assert w["lap_opt"]["CDA"] > w["ld_max"]["CDA"]
+    assert w["lap_opt"]["L_over_D"] < w["ld_max"]["L_over_D"]
+    assert s["lap_opt"] < s["lap_ld_opt"] - 3.0  # measured: about -7 s at ds 4-8
+    assert s["lap_ld_opt"] < s["lap_init"]  # the L/D-max wing also beats the baseline here
+    assert s["n_solves"] <= 25 + 2
+
+
+def test_results_file_schema_and_contents(wedge):
+    out, s = wedge
+    d = load_wedge(s["results_file"])
+    assert not bool(d["placeholder_flag"])
+    assert list(d["design_names"]) == REAR_WING.names
+    n = d["lap_history"].size
+    assert d["design_history"].shape == (n, 15) and d["adjoint_history"].shape == (n, 15)
+    assert float(d["lap_opt"]) == pytest.approx(s["lap_opt"]) and float(d["lap_init"]) == pytest.approx(s["lap_init"])
+    assert float(d["lap_opt"]) == pytest.approx(d["lap_history"].min())
+    np.testing.assert_allclose(d["theta_init"], REAR_WING.baseline)
+    assert int(d["n_su2_calls"]) == s["n_solves"]
+    bad = dict(d)
+    bad.pop("cop_history")
+    with pytest.raises(ResultsFileError, match="cop_history"):
+        check_schema(bad)
+    bad = dict(d, placeholder_flag=np.array(True))
+    with pytest.raises(ResultsFileError, match="placeholder"):
+        check_schema(bad)
+
+
+def test_plots_and_history_written(wedge):
+    out, s = wedge
+    for name in ("history.png", "designs.png", "speed_difference.png"):
+        p = out / name
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 20_000
+    h = json.loads((out / "history.json").read_text())
+    assert len(h["lap"]) == s["outer_loop"]["solves"]
+
+
+def test_table_reports_every_variable_and_the_sign(wedge):
+    _, s = wedge
+    t = table(s)
+    for n in REAR_WING.names:
+        assert n in t
+    assert "lap-optimal minus L/D-max wing: -" in t
