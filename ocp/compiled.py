@@ -167,7 +167,8 @@ def build_library(ocp: LapOCP, cache_dir: str | Path | None = None, *, force: bo
     root.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root))
     try:
-        gen = export_c.nlp_sources(ocp.tr, ocp._derivs, tmp, space=ocp.space,
+        derivs = getattr(ocp, "_vm_derivs", None) or ocp._derivs  # the CasADi functions, not loaded externals
+        gen = export_c.nlp_sources(ocp.tr, derivs, tmp, space=ocp.space,
                                    title=f" of {ocp.track.name} (ds {ocp.ds:g} m), aero {ocp.model.name}")
         compile_s = compile_shared([gen["c"]], tmp / LIB_NAME)
         info = LibraryInfo(final / LIB_NAME, key, False, gen["generate_s"], compile_s, gen["c_bytes"],

@@ -36,6 +36,11 @@ def s3100():
 
 
 @pytest.fixture(scope="module")
+def small_ocp(s3100):
+    return LapOCP(s3100, ds=25.0)  # very coarse: for the export and the error paths
+
+
+@pytest.fixture(scope="module")
 def cache(tmp_path_factory):
     return tmp_path_factory.mktemp("compiled-cache")
 
@@ -166,14 +171,14 @@ def test_symbolic_models_only():
 
 # -- the NLP export ---------------------------------------------------------------------------
 @needs_cc
-def test_nlp_export_builds_and_matches_python(tmp_path, s3100, uncompiled):
-    files = export_c(tmp_path, s3100, ds=DS, models=("seed-incar",))
+def test_nlp_export_builds_and_matches_python(tmp_path, s3100, small_ocp):
+    files = export_c(tmp_path, s3100, ds=small_ocp.ds, models=("seed-incar",))
     assert {"lap_c", "lap_cs_h", "lap_header", "lap_data"} <= set(files)
     proc = subprocess.run(["make", "-C", str(tmp_path), "libwinglap_lap.so", "CFLAGS=-O2 -Wall -Werror"],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     lib = str(tmp_path / "libwinglap_lap.so")
-    ocp, _ = uncompiled
+    ocp = small_ocp
     d = ocp._derivs
     rng = np.random.default_rng(1)
     x = ocp.initial_guess(ocp.space.baseline) * (1 + 0.01 * rng.standard_normal(ocp.tr.nx))
@@ -242,11 +247,6 @@ def test_cache_dir_default(monkeypatch, tmp_path):
 
 
 # -- bad compilers ----------------------------------------------------------------------------
-@pytest.fixture(scope="module")
-def small_ocp(s3100):
-    return LapOCP(s3100, ds=25.0)
-
-
 def test_missing_compiler_is_named(small_ocp, tmp_path, monkeypatch):
     monkeypatch.setenv("CC", "/nonexistent/cc")
     with pytest.raises(CompilerError, match=r"C compiler '/nonexistent/cc' \(\$CC\) not found") as ei:
@@ -289,3 +289,15 @@ def test_compiler_from_cc_with_arguments(small_ocp, tmp_path, monkeypatch):
         warnings.simplefilter("error")
         info = build_library(small_ocp, tmp_path / "cache")
     assert not info.cached and info.path.is_file() and "-DWINGLAP_TEST=1" in log.read_text()
+
+
+@needs_cc
+@pytest.mark.slow
+def test_compiled_solve_at_ds2_builds_within_a_minute_and_agrees(s3100, tmp_path):
+    oc = compiled_ocp(s3100, ds=2.0, cache_dir=tmp_path)
+    assert oc.compiled and oc.library.generate_s + oc.library.compile_s <= 60
+    rc, ru = oc.solve(), LapOCP(s3100, ds=2.0).solve()
+    assert rc.iterations == ru.iterations and abs(rc.lap_time / ru.lap_time - 1) <= 1e-9
+    np.testing.assert_allclose(rc.dT_dtheta, ru.dT_dtheta, rtol=1e-9, atol=1e-9 * np.abs(ru.dT_dtheta).max())
+    # a rebuild of a compiled OCP's own problem comes from the cache
+    assert build_library(oc, tmp_path).cached
