@@ -23,7 +23,7 @@ without calling the compiler (the compiler's identity is recorded, not keyed).  
 are written under a temporary name and renamed into place, so concurrent builds are safe.
 
 A missing or failing compiler raises :class:`~ocp.export_c.CompilerError`; with
-``fallback=True`` the OCP instead warns and keeps the uncompiled (CasADi VM) solver.
+``fallback=True`` the OCP instead says so on stderr and keeps the uncompiled (CasADi VM) solver.
 """
 from __future__ import annotations
 
@@ -34,7 +34,6 @@ import shutil
 import sys
 import tempfile
 import time
-import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -211,9 +210,9 @@ class CompiledLapOCP(LapOCP):
             if not fallback:
                 raise
             self.fallback_reason = str(exc)
-            msg = f"winglap: compiled solve unavailable, using the uncompiled solver: {' '.join(str(exc).split())}"
-            warnings.warn(msg, RuntimeWarning, stacklevel=2)
-            print(msg, file=sys.stderr, flush=True)
+            # a log line on stderr (as the CLI's progress lines), not a Python warning
+            print(f"winglap: compiled solve unavailable, using the uncompiled solver: "
+                  f"{' '.join(str(exc).split())}", file=sys.stderr, flush=True)
             self.build_s += time.perf_counter() - t0
             return
         self._load(self.library.path)
@@ -253,7 +252,7 @@ def compiled_ocp(track, ds: float = 2.0, model: str | AeroModel = DEFAULT_LAP_MO
 
     ``track`` is a :class:`tracks.Track` or anything :func:`tracks.load_track` accepts.
     ``fallback=True``: if the library cannot be built (no compiler, a failing compiler, a
-    non-symbolic aero model) warn and solve uncompiled instead of raising.
+    non-symbolic aero model) say so on stderr and solve uncompiled instead of raising.
     """
     if not hasattr(track, "kappa_at"):
         from tracks import load_track

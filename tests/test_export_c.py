@@ -5,7 +5,6 @@ import os
 import shutil
 import stat
 import subprocess
-import warnings
 from pathlib import Path
 
 import casadi as ca
@@ -267,12 +266,14 @@ def test_failing_compiler_shows_its_message(small_ocp, tmp_path, monkeypatch):
     assert ei.value.returncode == 1
 
 
-def test_fallback_only_when_asked(small_ocp, tmp_path, monkeypatch):
+def test_fallback_only_when_asked(small_ocp, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("CC", str(_write_script(tmp_path / "bad-cc", 'echo "bad-cc: broken" >&2\nexit 3\n')))
     with pytest.raises(CompilerError, match="broken"):
         compiled_ocp(small_ocp.track, ds=25.0, cache_dir=tmp_path / "c")
-    with pytest.warns(RuntimeWarning, match="uncompiled"):
-        ocp = compiled_ocp(small_ocp.track, ds=25.0, cache_dir=tmp_path / "c", fallback=True)
+    capsys.readouterr()
+    ocp = compiled_ocp(small_ocp.track, ds=25.0, cache_dir=tmp_path / "c", fallback=True)
+    err = capsys.readouterr().err
+    assert "using the uncompiled solver" in err and "bad-cc" in err and "broken" in err
     assert not ocp.compiled and "bad-cc" in ocp.fallback_reason and ocp.library is None
     r, r0 = ocp.solve(), small_ocp.solve()
     assert r.lap_time == r0.lap_time and r.iterations == r0.iterations
@@ -285,9 +286,7 @@ def test_compiler_from_cc_with_arguments(small_ocp, tmp_path, monkeypatch):
     log = tmp_path / "log"
     cc = _write_script(tmp_path / "wrap-cc", f'echo "$@" >> {log}\nexec gcc "$@"\n')
     monkeypatch.setenv("CC", f"{cc} -DWINGLAP_TEST=1")
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        info = build_library(small_ocp, tmp_path / "cache")
+    info = build_library(small_ocp, tmp_path / "cache")
     assert not info.cached and info.path.is_file() and "-DWINGLAP_TEST=1" in log.read_text()
 
 
