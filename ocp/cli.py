@@ -93,10 +93,22 @@ def cmd_solve(args) -> None:
     track = load_track(args.track)
     log(f"winglap solve: {track.name} ({track.length:.0f} m), ds = {args.ds} m, aero {model.name}")
     t0 = time.perf_counter()
-    ocp = LapOCP(track, ds=args.ds, model=model)
+    if args.fallback and not args.compiled:
+        raise CLIError("--fallback only applies with --compiled")
+    if args.compiled:
+        from .compiled import compiled_ocp
+
+        ocp = compiled_ocp(track, ds=args.ds, model=model, fallback=args.fallback)
+        if ocp.compiled:
+            lib = ocp.library
+            log(f"compiled NLP: {lib.path} "
+                f"({'cached' if lib.cached else f'built in {lib.generate_s + lib.compile_s:.1f} s'})")
+    else:
+        ocp = LapOCP(track, ds=args.ds, model=model)
     res = ocp.solve(theta)
     res.solve_wall_s = time.perf_counter() - t0  # build + solve, as SPEC 10 asks
     obj = res.summary()
+    obj["compiled"] = bool(getattr(ocp, "compiled", False))
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
@@ -137,6 +149,16 @@ def cmd_wedge(args) -> None:
     _emit(args, s, table)
 
 
+# -- export-c -------------------------------------------------------------
+def cmd_export_c(args) -> None:
+    from .export_c import export_c, export_summary, export_text
+
+    models = [m.strip() for m in args.models.split(",") if m.strip()]
+    written = export_c(args.out, track=args.track, ds=args.ds, models=models, nlp_model=args.aero,
+                       nlp=not args.no_nlp)
+    _emit(args, export_summary(written), export_text)
+
+
 # -- parser ---------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     from aero import DEFAULT_LAP_MODEL, model_names
@@ -170,7 +192,20 @@ def build_parser() -> argparse.ArgumentParser:
     so.add_argument("--aero", default=DEFAULT_LAP_MODEL, help=f"aero model: {', '.join(model_names())}")
     so.add_argument("--out", default=None, metavar="DIR", help="write lap.npz, lap.json and plots here")
     common(so)
+    so.add_argument("--compiled", action="store_true",
+                    help="solve with the NLP compiled to C ($CC, default gcc; cached)")
+    so.add_argument("--fallback", action="store_true",
+                    help="with --compiled: if the C compiler is missing or fails, solve uncompiled")
     so.set_defaults(func=cmd_solve)
+    ex = sub.add_parser("export-c", help="write the aero models, dynamics and lap NLP as self-contained C")
+    ex.add_argument("--out", required=True, metavar="DIR")
+    ex.add_argument("--track", default="synthetic-3100", metavar="T")
+    ex.add_argument("--ds", type=float, default=2.0)
+    ex.add_argument("--aero", default=DEFAULT_LAP_MODEL, help="aero model of the exported NLP")
+    ex.add_argument("--models", default="seed,seed-incar", help="comma-separated aero models to export")
+    ex.add_argument("--no-nlp", action="store_true")
+    common(ex)
+    ex.set_defaults(func=cmd_export_c)
     we = sub.add_parser("wedge", help="L/D-max wing versus lap-time-optimal wing")
     we.add_argument("--track", required=True, metavar="T")
     we.add_argument("--out", default="wedge-out", metavar="DIR")

@@ -83,3 +83,15 @@ def test_solve_json_contract(tmp_path):
     assert len(d["dT_dtheta"]) == 15 and d["status"] == "Solve_Succeeded"
     for f in ("lap.npz", "lap.json", "track_speed.png", "speed.png", "gg.png", "gradient.png"):
         assert (tmp_path / f).stat().st_size > 1000
+
+
+def test_export_c_command(tmp_path, capsys):
+    rc, out, _ = run(capsys, "export-c", "--out", str(tmp_path), "--no-nlp", "--json")
+    d = json.loads(out)
+    assert rc == 0 and (tmp_path / "winglap.h").exists() and (tmp_path / "Makefile").exists()
+    assert d["nlp"] is False
+
+
+def test_fallback_needs_compiled(capsys):
+    rc, _, err = run(capsys, "solve", "--track", "synthetic-3100", "--fallback")
+    assert rc != 0 and "--fallback only applies with --compiled" in err
