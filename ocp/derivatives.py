@@ -41,7 +41,7 @@ def _ccs(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray):
 def nlp_derivative_functions(tr: Transcription, car) -> dict:
     """``{"grad_f", "jac_g", "hess_lag"}`` Functions for ``nlpsol`` options."""
     if tr.free_design:
-        raise ValueError("hand-built derivatives are for fixed designs (theta in p)")
+        return _free_design_functions(tr, car)
     N, h = tr.N, tr.h
     node = node_function(car)
     z = ca.SX.sym("z", 7)
@@ -156,3 +156,136 @@ def shift_left_blocks(M, width: int):
 def blocks_to_rows(M: np.ndarray, rows_per_node: int, N: int) -> np.ndarray:
     """(r, 3N) node-stacked blocks -> (r*N, 3) rows in node-major order."""
     return M.reshape(rows_per_node, 3, N, order="F").transpose(2, 0, 1).reshape(N * rows_per_node, 3)
+
+
+def _free_design_functions(tr: Transcription, car) -> dict:
+    """Derivatives of the simultaneous NLP: the node blocks of the fixed-design NLP plus
+    the dense design columns, all through the 3 car-aero values ``a(z_design)``."""
+    N, h, nd = tr.N, tr.h, tr.n_design
+    node = node_function(car)
+    z = ca.SX.sym("z", 7)
+    kap = ca.SX.sym("kappa")
+    aero = ca.SX.sym("aero", 3)
+    aZ = ca.SX.sym("aZ", 3, nd)
+    dx, path, dt_ds = node(z[:5] * X_SCALE, z[5:] * U_SCALE, kap, aero)
+    fs = dx / X_SCALE
+    c = h * dt_ds / tr.T_ref
+    sigma = ca.SX.sym("sigma")
+    lam = ca.SX.sym("lam", 5)
+    mu = ca.SX.sym("mu", 3)
+    r0, r1 = tr.reg
+    Lk = sigma * (c + 2 * r0 * z[5] ** 2 + 2 * r1 * z[6] ** 2) + ca.dot(mu, path) - 0.5 * h * ca.dot(lam, fs)
+    Hk = ca.hessian(Lk, z)[0]
+    triu = [(i, j) for j in range(7) for i in range(j + 1)]
+    f_grad = ca.Function("node_grad", [z, kap, aero], [c, ca.gradient(c, z), ca.gradient(c, aero)]).expand()
+    f_jac = ca.Function("node_jac", [z, kap, aero, aZ],
+                        [fs, path, ca.vec(ca.jacobian(fs, z)), ca.vec(ca.jacobian(path, z)),
+                         ca.jacobian(fs, aero) @ aZ, ca.jacobian(path, aero) @ aZ]).expand()
+    f_hess = ca.Function("node_hess", [z, kap, aero, aZ, sigma, lam, mu],
+                         [ca.vertcat(*[Hk[i, j] for i, j in triu]),
+                          ca.jacobian(ca.gradient(Lk, z), aero) @ aZ,
+                          ca.gradient(Lk, aero), ca.vec(ca.hessian(Lk, aero)[0])]).expand()
+
+    x = ca.MX.sym("x", 7 * N + nd)
+    p = ca.MX.sym("p", 0)
+    w, Zd = x[: 7 * N], x[7 * N:]
+    Zs = ca.MX.sym("zd", nd)
+    aero_s = ca.substitute(tr.aero, tr.design_sym, Zs)
+    lam_a = ca.MX.sym("lam_a", 3)
+    F_aero = ca.Function("aero_of_z", [Zs, lam_a], [aero_s, ca.jacobian(aero_s, Zs),
+                                                   ca.hessian(ca.dot(lam_a, aero_s), Zs)[0]])
+    W = ca.reshape(w, 7, N)
+    K = ca.DM(tr.kappa).T
+    k = np.arange(N)
+    nxt = (k + 1) % N
+
+    def shift_left(M, width=1):
+        return ca.horzcat(M[:, width:], M[:, :width])
+
+    def shift_right(M):
+        return ca.horzcat(M[:, -1], M[:, :-1])
+
+    # objective and gradient
+    aero_Z, a_Z, _ = F_aero(Zd, ca.DM.zeros(3))
+    cval, cgrad, ca_grad = f_grad.map(N)(W, K, aero_Z)
+    D = shift_left(W[5:, :]) - W[5:, :]
+    f = ca.sum2(cval) + r0 * ca.sumsqr(D[0, :]) + r1 * ca.sumsqr(D[1, :])
+    G = cgrad + ca.vertcat(ca.MX(5, N), -2 * ca.DM([r0, r1]) * (D - shift_right(D)))
+    gZ = a_Z.T @ ca.sum2(ca_grad)
+    grad_f = ca.Function("nlp_grad_f", [x, p], [f, ca.densify(ca.vertcat(ca.vec(G), gZ))],
+                         ["x", "p"], ["f", "grad_f_x"])
+
+    # constraints and Jacobian: node blocks + dense design columns
+    fsv, pathv, Av, Bv, fsZ, pathZ = f_jac.map(N)(W, K, aero_Z, a_Z)
+    defect = shift_left(W[:5, :]) - W[:5, :] - 0.5 * h * (fsv + shift_left(fsv))
+    g = ca.vec(ca.vertcat(defect, pathv))
+    E = np.zeros((5, 7))
+    E[:5, :5] = np.eye(5)
+    Ev = ca.DM(E.ravel(order="F"))
+    D0 = -Ev - 0.5 * h * Av
+    D1 = Ev - 0.5 * h * shift_left(Av)
+    DZ = -0.5 * h * (ca.densify(fsZ) + shift_left(ca.densify(fsZ), nd))  # (5, nd*N)
+    vals = ca.vertcat(ca.vec(ca.densify(ca.vertcat(D0, D1, Bv))), ca.vec(ca.vertcat(DZ, ca.densify(pathZ))))
+    e35, e21 = np.arange(35), np.arange(21)
+    eZ = np.arange(8 * nd)  # vec of an (8, nd) block: row e % 8, design column e // 8
+    rows = np.concatenate([
+        (8 * k[:, None] + e35 % 5).ravel(), (8 * k[:, None] + e35 % 5).ravel(),
+        (8 * k[:, None] + 5 + e21 % 3).ravel()])
+    cols = np.concatenate([
+        (7 * k[:, None] + e35 // 5).ravel(), (7 * nxt[:, None] + e35 // 5).ravel(),
+        (7 * k[:, None] + e21 // 3).ravel()])
+    # node-block order of the W part is node-major per block type; rebuild it to match vals
+    rows_w = np.concatenate([(8 * k[:, None] + e35 % 5), (8 * k[:, None] + e35 % 5),
+                             (8 * k[:, None] + 5 + e21 % 3)], axis=1).ravel()
+    cols_w = np.concatenate([(7 * k[:, None] + e35 // 5), (7 * nxt[:, None] + e35 // 5),
+                             (7 * k[:, None] + e21 // 3)], axis=1).ravel()
+    del rows, cols
+    # design part: vec of vertcat(DZ, pathZ) (8, nd*N): entry (r, nd*k + j) -> row 8k + r, col 7N + j
+    r_idx = np.tile(np.arange(8), nd * N)
+    c_idx = np.repeat(np.arange(nd * N), 8)
+    rows_z = 8 * (c_idx // nd) + r_idx
+    cols_z = 7 * N + c_idx % nd
+    del eZ
+    spJ, permJ = _ccs(8 * N, 7 * N + nd, np.concatenate([rows_w, rows_z]), np.concatenate([cols_w, cols_z]))
+    J = ca.sparsity_cast(vals[permJ.tolist()], spJ)
+    jac_g = ca.Function("nlp_jac_g", [x, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
+
+    # Lagrangian Hessian (upper triangle)
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", 8 * N)
+    Lg = ca.reshape(lam_g, 8, N)
+    lam_d = Lg[:5, :]
+    hv, hWZ, La, Laa = f_hess.map(N)(W, K, aero_Z, a_Z, lam_f, lam_d + shift_right(lam_d), Lg[5:, :])
+    La_sum = ca.sum2(La)
+    Laa_sum = ca.reshape(ca.sum2(ca.densify(Laa)), 3, 3)
+    HZZ = a_Z.T @ Laa_sum @ a_Z + F_aero(Zd, La_sum)[2]
+    ti = np.array([i for i, _ in triu])
+    tj = np.array([j for _, j in triu])
+    hrows = [(7 * k[:, None] + ti).ravel()]
+    hcols = [(7 * k[:, None] + tj).ravel()]
+    hvals = [ca.vec(ca.densify(hv))]
+    for idx, r in ((5, r0), (6, r1)):
+        if r:
+            a, b = 7 * k + idx, 7 * nxt + idx
+            hrows.append(np.minimum(a, b))
+            hcols.append(np.maximum(a, b))
+            hvals.append(ca.repmat(-2 * r * lam_f, N, 1))
+    # W-Z cross blocks: hWZ is (7, nd*N); entry (i, nd*k + j) -> (7k + i, 7N + j)
+    r_idx = np.tile(np.arange(7), nd * N)
+    c_idx = np.repeat(np.arange(nd * N), 7)
+    hrows.append(7 * (c_idx // nd) + r_idx)
+    hcols.append(7 * N + c_idx % nd)
+    hvals.append(ca.vec(ca.densify(hWZ)))
+    # Z-Z block (upper triangle, column-major)
+    zi, zj = np.triu_indices(nd)
+    order = np.lexsort((zi, zj))
+    zi, zj = zi[order], zj[order]
+    hrows.append(7 * N + zi)
+    hcols.append(7 * N + zj)
+    HZZd = ca.densify(HZZ)
+    hvals.append(ca.vertcat(*[HZZd[int(i), int(j)] for i, j in zip(zi, zj)]))
+    spH, permH = _ccs(7 * N + nd, 7 * N + nd, np.concatenate(hrows), np.concatenate(hcols))
+    H = ca.sparsity_cast(ca.vertcat(*hvals)[permH.tolist()], spH)
+    hess_lag = ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [H],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    return {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess_lag}

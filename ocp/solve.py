@@ -94,7 +94,7 @@ class LapOCP:
         self.ipopt = ipopt or IpoptSettings()
         self.tr = transcribe(track, ds, self.car, self.model, free_design=free_design, reg=reg)
         opts = {"ipopt": self.ipopt.options(), "print_time": False, "error_on_fail": False}
-        self.hand_derivatives = self.model.symbolic and not free_design
+        self.hand_derivatives = self.model.symbolic
         self._sens = None
         if self.hand_derivatives:
             self._derivs = nlp_derivative_functions(self.tr, self.car)

@@ -94,6 +94,7 @@ class Transcription:
     T_ref: float = 1.0
     reg: tuple = (0.0, 0.0)
     aero: object = None  # MX expression of the car aero [CLA, CDA, beta_f] in p (or the design variables)
+    design_sym: object = None  # the MX symbol the aero depends on: p, or the normalised design variables
 
     @property
     def nx(self) -> int:
@@ -194,7 +195,8 @@ def transcribe(track, ds: float, car: CarParams, model: AeroModel, *,
     lbg = np.tile(np.r_[np.zeros(5), np.full(3, -big)], N)
     ubg = np.tile(np.r_[np.zeros(5), np.ones(3)], N)
     return Transcription(nlp=nlp, N=N, h=h, s=s, kappa=kappa, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg,
-                         n_design=nd, free_design=free_design, T_ref=T_ref, reg=tuple(reg), aero=aero)
+                         n_design=nd, free_design=free_design, T_ref=T_ref, reg=tuple(reg), aero=aero,
+                         design_sym=Z if free_design else P)
 
 
 class _wing_view:
