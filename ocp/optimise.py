@@ -210,7 +210,8 @@ def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: 
     while len(hist) < max_solves:
         pg = projected(z, g)
         if progress:
-            print(f"  solve {len(hist):3d}: lap {res.lap_time:.5f} s  |proj dT/dz| {np.abs(pg).max():.2e} s  "
+            print(f"  solve {len(hist):3d}: lap {res.lap_time:.5f} s  "
+                  f"{'' if objective == 'lap' else f'J {res.objective:.5f} s  '}|proj dT/dz| {np.abs(pg).max():.2e} s  "
                   f"radius {radius:.3f}  ({res.iterations} it, {hist.wall[-1]:.1f} s elapsed)",
                   file=sys.stderr, flush=True)
         if np.abs(pg).max() < gtol:
@@ -283,9 +284,15 @@ def _box_newton_step(z, g, H, free, radius):
 
 
 def lap_optimal_simultaneous(track, ds: float, model: str | AeroModel, theta0=None, car=None,
-                             ipopt=None):
-    """One NLP with the design as bounded decision variable; returns (LapResult, wall_s)."""
+                             ipopt=None, **kw):
+    """One NLP with the design as bounded decision variable; returns (LapResult, wall_s).
+
+    It minimises the NLP objective T + regularisation jointly in trajectory and
+    design, so it agrees with :func:`lap_optimal_newton` run with
+    ``objective="nlp"``; against the lap-time outer loop the optima differ by the
+    regularisation's dependence on the design (~1e-3 s at the default weight).
+    """
     t0 = time.perf_counter()
-    ocp = LapOCP(track, ds, model, car, free_design=True, ipopt=ipopt)
+    ocp = LapOCP(track, ds, model, car, free_design=True, ipopt=ipopt, **kw)
     res = ocp.solve(theta0)
     return res, time.perf_counter() - t0

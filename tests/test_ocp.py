@@ -70,8 +70,11 @@ def test_hand_derivatives_equal_casadi_ad(s3100):
 
 
 def _fd_check(ocp, base, names, rel=1e-4, cold=False):
-    """Central differences of tightly converged re-solves, warm-started from the base solution
-    (or cold: a warm start can stop ~1e-6 s short of the optimum, which is FD noise on fine grids)."""
+    """Central differences of tightly converged re-solves, warm-started from the base solution.
+
+    Warm: the lap OCP is non-convex and cold re-solves at theta +- h can land in neighbouring
+    local minima (seen: 6e-3 relative scatter on twist at ds=2), which is not the derivative
+    of this solution branch."""
     warm = None if cold else ocp._last
     g = base.dT_dtheta
     rng = REAR_WING.high - REAR_WING.low
@@ -95,22 +98,22 @@ def test_multiplier_gradient_matches_finite_differences(coarse):
 
 @pytest.mark.slow
 def test_multiplier_gradient_every_entry_synthetic(s3100):
-    ocp = LapOCP(s3100, ds=2.0, ipopt=IpoptSettings(tol=1e-10))
+    ocp = LapOCP(s3100, ds=2.0, ipopt=IpoptSettings(tol=1e-11))
     r = ocp.solve()
     g = np.abs(r.dT_dtheta)
     names = [n for n, gi in zip(REAR_WING.names, g) if gi > 1e-3 * g.max()]
-    _fd_check(ocp, r, names, cold=True)
+    _fd_check(ocp, r, names)
 
 
 @pytest.mark.slow
 def test_multiplier_gradient_real_track():
     if not SHARED.exists():
         pytest.skip("../shared/tracks not present")
-    ocp = LapOCP(load_track(SHARED / "Spielberg.csv"), ds=3.0, ipopt=IpoptSettings(tol=1e-10))
+    ocp = LapOCP(load_track(SHARED / "Spielberg.csv"), ds=3.0, ipopt=IpoptSettings(tol=1e-11))
     r = ocp.solve()
     g = np.abs(r.dT_dtheta)
     names = [n for n, gi in zip(REAR_WING.names, g) if gi > 1e-3 * g.max()]
-    _fd_check(ocp, r, names, cold=True)
+    _fd_check(ocp, r, names)
 
 
 def test_more_downforce_at_equal_drag_is_never_slower(s3100):

@@ -70,3 +70,33 @@ def test_table_reports_every_variable_and_the_sign(wedge):
     for n in REAR_WING.names:
         assert n in t
     assert "lap-optimal minus L/D-max wing: -" in t
+
+
+@pytest.mark.slow
+def test_outer_loop_and_simultaneous_nlp_agree():
+    """Outer loop (lap time, multiplier gradient) and the simultaneous NLP (design as variables).
+
+    The simultaneous NLP minimises lap time + steering-rate regularisation jointly, the outer loop
+    the lap time of the regularised trajectory; at the default weight 1e-3 the optima differ by the
+    regularisation's design dependence (2.6e-3 s measured at ds=8). With weight 1e-4 both solve
+    (nearly) the same problem. Criterion for a variable to count: moving it alone by 5 % of its
+    range from the optimum changes the lap time by more than 1 ms (estimated from the multiplier
+    gradient and the reduced Hessian at the outer optimum)."""
+    from ocp.optimise import lap_optimal_newton, lap_optimal_simultaneous
+    from ocp.solve import LapOCP
+    from tracks import load_track
+
+    tr = load_track("synthetic-3100")
+    ocp = LapOCP(tr, ds=8.0, reg=(1e-4, 0.0))
+    outer = lap_optimal_newton(ocp, progress=False)
+    simul, _ = lap_optimal_simultaneous(tr, 8.0, "seed-incar", reg=(1e-4, 0.0))
+    assert abs(outer.lap - simul.lap_time) < 1e-3
+    D = REAR_WING.high - REAR_WING.low
+    g = outer.result.dT_dtheta * D
+    H = ocp.design_hessian() * np.outer(D, D)
+    dz = 0.05
+    effect = np.abs(g) * dz + 0.5 * np.abs(np.diag(H)) * dz**2
+    counted = effect > 1e-3
+    assert counted.sum() >= 5
+    zo, zs = REAR_WING.normalise(outer.theta), REAR_WING.normalise(simul.design)
+    assert np.all(np.abs(zo - zs)[counted] < 1e-2), dict(zip(np.array(REAR_WING.names)[counted], (zo - zs)[counted]))
