@@ -1,0 +1,102 @@
+"""Season speed benchmark (issue item 7): the same season optimisation serially and on 2 local workers.
+
+Target: a season of the 4 bundled tracks on 2 local worker processes takes
+<= 0.65x the wall time of the serial run.  Wall time is the whole
+``season_optimum`` call: starting the workers (spawn + imports), building the
+4 OCPs, and every solve, gradient and Hessian of the optimisation (imports of
+this script excluded).  Both runs take the same solves in the same order, so
+the benchmark also checks that they give the same numbers.
+
+    python benchmarks/bench_season.py [--ds 4] [--max-evals 8] [--workers 2] [--dask] [--parallel-first]
+
+Prints the measured numbers; the machine's load average is printed too,
+because other processes on the machine share the cores and move both times.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from ocp.season import season_optimum  # noqa: E402
+from tracks import bundled_names  # noqa: E402
+
+TARGET = 0.65
+
+
+def run(backend, tracks, a, **kw):
+    t0 = time.perf_counter()
+    r = season_optimum(tracks, ds=a.ds, max_evals=a.max_evals, backend=backend, progress=a.verbose, **kw)
+    return time.perf_counter() - t0, r
+
+
+def balance(r, assignment, n_workers) -> tuple[float, float]:
+    """From the per-track solve times of every evaluation: (sum of solve times, sum over
+    evaluations of the busiest worker's share) = the serial and ideal pinned-parallel solve time."""
+    total = busiest = 0.0
+    for times in r.history.track_solve_s:
+        load = np.zeros(n_workers)
+        for w, t in zip(assignment, times):
+            load[w] += t
+        total += load.sum()
+        busiest += load.max()
+    return total, busiest
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--ds", type=float, default=4.0, help="grid step [m] (default 4)")
+    ap.add_argument("--max-evals", type=int, default=8, help="season evaluations (default 8)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--dask", action="store_true", help="also time a dask LocalCluster of the same size")
+    ap.add_argument("--parallel-first", action="store_true", help="run the parallel case before the serial one")
+    ap.add_argument("--verbose", action="store_true", help="per-evaluation progress on stderr")
+    a = ap.parse_args(argv)
+    tracks = bundled_names()
+    print(f"season of {len(tracks)} tracks ({', '.join(tracks)}), ds {a.ds} m, {a.max_evals} evaluations; "
+          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at start")
+
+    order = ["processes", "serial"] if a.parallel_first else ["serial", "processes"]
+    runs = {}
+    for b in order:
+        runs[b] = run(b, tracks, a, n_workers=a.workers if b == "processes" else None)
+        w, r = runs[b]
+        print(f"  {b:9s}: wall {w:7.1f} s  weighted lap {r.lap:.6f} s  {r.n_evals} evaluations, "
+              f"{r.n_solves} OCP solves ({r.message}); load average {os.getloadavg()[0]:.2f}")
+    (ws, rs), (wp, rp) = runs["serial"], runs["processes"]
+    ratio = wp / ws
+    print(f"parallel / serial wall = {wp:.1f} / {ws:.1f} = {ratio:.3f}  (target <= {TARGET}: "
+          f"{'PASS' if ratio <= TARGET else 'FAIL'})")
+    names = list(rp.backend["assignment"])
+    workers = rp.backend["workers"]
+    assign = [workers.index(rp.backend["assignment"][n]) for n in names]
+    tot, busy = balance(rp, assign, len(workers))
+    print(f"  pinning {rp.backend['assignment']}: solve time {tot:.1f} s in total, {busy:.1f} s on the busiest "
+          f"worker per evaluation -> best pinned ratio {busy / tot:.3f} before start-up and transfer")
+    d_lap = abs(rs.lap - rp.lap)
+    d_theta = float(np.abs(rs.theta - rp.theta).max())
+    print(f"  same answer: |d weighted lap| {d_lap:.1e} s, max |d theta| {d_theta:.1e} "
+          f"({'identical' if d_lap == 0 and d_theta == 0 else 'differs'})")
+    if a.dask:
+        from distributed import LocalCluster
+
+        t0 = time.perf_counter()
+        with LocalCluster(n_workers=a.workers, threads_per_worker=1, processes=True,
+                          dashboard_address=None) as cl:
+            t_cluster = time.perf_counter() - t0
+            wd, rd = run(None, tracks, a, scheduler=cl.scheduler_address)
+        print(f"  dask LocalCluster({a.workers} workers): wall {wd:.1f} s (+{t_cluster:.1f} s cluster start) "
+              f"= {wd / ws:.3f} x serial; |d lap| {abs(rd.lap - rs.lap):.1e} s, "
+              f"max |d theta| {np.abs(rd.theta - rs.theta).max():.1e}")
+    return 0 if ratio <= TARGET else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
