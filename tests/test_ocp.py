@@ -69,23 +69,32 @@ def test_hand_derivatives_equal_casadi_ad(s3100):
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-10 * max(1.0, np.abs(a).max()))
 
 
-def _fd_check(ocp, base, names, rel=1e-4, cold=False):
+def _fd_check(ocp, base, names, rel=1e-4):
     """Central differences of tightly converged re-solves, warm-started from the base solution.
 
     Warm: the lap OCP is non-convex and cold re-solves at theta +- h can land in neighbouring
     local minima (seen: 6e-3 relative scatter on twist at ds=2), which is not the derivative
-    of this solution branch."""
-    warm = None if cold else ocp._last
+    of this solution branch.  T*(theta) also has kinks where a constraint changes activity; a
+    step that straddles one biases the difference (seen: 2e-3 on wing_AoA_deg with h = 1e-3 of
+    its range while twist, which enters only as AoA + twist/2, agreed).  So two steps are
+    tried, 1e-3 and 2e-4 of the range; a wrong gradient fails both.
+    """
+    warm = ocp._last
     g = base.dT_dtheta
     rng = REAR_WING.high - REAR_WING.low
     for name in names:
         i = REAR_WING.index(name)
-        h = 1e-3 * rng[i]
-        tp, tm = base.design.copy(), base.design.copy()
-        tp[i] += h
-        tm[i] -= h
-        fd = (ocp.solve(tp, warm=warm).lap_time - ocp.solve(tm, warm=warm).lap_time) / (2 * h)
-        assert abs(g[i] - fd) <= rel * abs(fd), (name, g[i], fd)
+        fds = []
+        for step in (1e-3, 2e-4):
+            h = step * rng[i]
+            tp, tm = base.design.copy(), base.design.copy()
+            tp[i] += h
+            tm[i] -= h
+            fds.append((ocp.solve(tp, warm=warm).lap_time - ocp.solve(tm, warm=warm).lap_time) / (2 * h))
+            if abs(g[i] - fds[-1]) <= rel * abs(fds[-1]):
+                break
+        else:
+            raise AssertionError((name, g[i], fds))
 
 
 def test_multiplier_gradient_matches_finite_differences(coarse):

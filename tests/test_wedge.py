@@ -100,3 +100,15 @@ def test_outer_loop_and_simultaneous_nlp_agree():
     assert counted.sum() >= 5
     zo, zs = REAR_WING.normalise(outer.theta), REAR_WING.normalise(simul.design)
     assert np.all(np.abs(zo - zs)[counted] < 1e-2), dict(zip(np.array(REAR_WING.names)[counted], (zo - zs)[counted]))
+
+
+@pytest.mark.slow
+def test_the_finding_reverses_on_the_high_speed_circuit(tmp_path):
+    """On synthetic-sweepers (180-500 m corners) the lap-optimal wing has less downforce and less
+    drag than the L/D-max wing (measured at ds=4: CLA 0.78 vs 2.23, CDA 0.26 vs 0.54, 3.1 s
+    faster); the L/D is still lower. Pinned so a regression is noticed."""
+    s = run_wedge("synthetic-sweepers", tmp_path, ds=8.0, animation=False)
+    w = s["wings"]
+    assert w["lap_opt"]["CLA"] < w["ld_max"]["CLA"] and w["lap_opt"]["CDA"] < w["ld_max"]["CDA"]
+    assert w["lap_opt"]["L_over_D"] < w["ld_max"]["L_over_D"]
+    assert s["lap_opt"] < s["lap_ld_opt"] - 1.0
