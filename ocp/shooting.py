@@ -90,14 +90,15 @@ class Driver:
     slip_gain_rear: float = 6.0  # [rad/rad] counter-steer per rad of rear slip beyond the limit
     slip_limit_front: float = 0.12  # [rad] front slip angle beyond which more steer is taken off
     slip_gain_front: float = 1.0  # [rad/rad] steer reduction per rad of front slip beyond the limit
-    continuous_steering: bool = True  # steering law evaluated at every RK4 stage (else held over the step)
+    continuous_steering: bool = False  # steering law re-evaluated at every stage (default: held over the step)
 
 
 @dataclass(frozen=True)
 class Integrator:
-    dt: float = 0.02  # [s] fixed step (RK4)
+    dt: float = 0.02  # [s] fixed step
+    method: str = "heun"  # "heun" (explicit trapezoidal, 2 stages) or "rk4"
     grid_ds: float = 2.0  # [m] target spacing of the line tables (bucketed to multiples of 512 nodes)
-    steps_margin: float = 1.25  # steps cover margin x the quasi-steady lap time
+    steps_margin: float = 1.12  # steps cover margin x the quasi-steady lap time (more if the lap is not done)
     steps_bucket: int = 500
     checkpoint: bool = True  # rematerialise each step in the backward pass (memory for vmap)
     unroll: int = 1
@@ -210,9 +211,10 @@ def _lookup(table, s, h, M):
     x = s / h
     i0 = jnp.floor(x)
     w = x - i0
-    i = jnp.mod(i0.astype(jnp.int32), M)
-    j = jnp.mod(i + 1, M)
-    return table[i] * (1.0 - w) + table[j] * w
+    i = jax.lax.rem(i0.astype(jnp.int32), jnp.int32(M))  # s >= 0 here: rem is the periodic wrap
+    j = jax.lax.rem(i + 1, jnp.int32(M))
+    take = jax.lax.dynamic_index_in_dim
+    return take(table, i, keepdims=False) * (1.0 - w) + take(table, j, keepdims=False) * w
 
 
 def engine_force(car: CarParams, vx, ratio, droop: float = 0.0):
@@ -251,7 +253,10 @@ def _build(car: CarParams, wing_fn: Callable, drv: Driver, itg: Integrator, M: i
     def run(theta, table, L, s0):
         CLA, CDA, beta = aero3(theta)
         h = L / M
-        v_t = target_speed(car, table[:, C["kappa_line"]], table[:, C["dsig"]], CLA, CDA, beta,
+        # columns used inside the loop, sliced once here (a slice inside the scan body is a copy per step)
+        k_line_col = table[:, C["kappa_line"]]
+        k_c_col = table[:, C["kappa_c"]]
+        v_t = target_speed(car, k_line_col, table[:, C["dsig"]], CLA, CDA, beta,
                            drv.friction_margin)
         dv_ds = (jnp.roll(v_t, -1) - jnp.roll(v_t, 1)) / (2.0 * h)
         spd = jnp.stack([v_t, dv_ds], axis=1)
@@ -268,11 +273,17 @@ def _build(car: CarParams, wing_fn: Callable, drv: Driver, itg: Integrator, M: i
                 return jnp.stack([b["vy_dot"] / 10.0, b["r_dot"]])
 
             # start from zero rear slip (vy = b r) and the kinematic steer; damped Newton steps
-            z = jnp.stack([car.b * r, l * r / vx])
+            # without derivatives, then one full Newton step from the (stopped) solution, which
+            # carries the implicit-function derivative d(vy, delta)/d(design)
             cap = jnp.array([0.5, 0.02])
-            for _ in range(16):
+
+            def newton(_, z):
                 dz = jnp.linalg.solve(jax.jacfwd(res)(z), res(z))
-                z = z - jnp.clip(dz, -cap, cap)
+                return z - jnp.clip(dz, -cap, cap)
+
+            z0 = jax.lax.stop_gradient(jnp.stack([car.b * r, l * r / vx]))
+            z = jax.lax.stop_gradient(jax.lax.fori_loop(0, 16, newton, z0))
+            z = z - jnp.linalg.solve(jax.lax.stop_gradient(jax.jacfwd(res)(z)), res(z))
             return z[0], z[1]
 
         def steer(y):
@@ -283,7 +294,7 @@ def _build(car: CarParams, wing_fn: Callable, drv: Driver, itg: Integrator, M: i
             e = (n - row[C["n_ref"]]) * jnp.cos(row[C["chi_ref"]])
             course = xi + jnp.arctan(vy / vx) - row[C["chi_ref"]]
             Ld = drv.lookahead_min + drv.lookahead_time * vx
-            k_ff = _lookup(table[:, C["kappa_line"]], s + drv.curvature_preview * vx, h, M)
+            k_ff = _lookup(k_line_col, s + drv.curvature_preview * vx, h, M)
             k_cmd = k_ff + 2.0 * (-e - Ld * jnp.sin(course)) / (Ld * Ld)
             delta_cmd = l * k_cmd + drv.yaw_gain * (v * k_cmd - r)
             if drv.slip_gain_rear or drv.slip_gain_front:
@@ -296,21 +307,24 @@ def _build(car: CarParams, wing_fn: Callable, drv: Driver, itg: Integrator, M: i
             return _sclip(delta_cmd, -car.delta_max, car.delta_max, 0.005)
 
         def rhs(y, delta, Fx):
+            """Stage derivatives and the tyre state (for the next step's traction/ABS limits)."""
             s, n, xi, vx, vy, r = y
-            if delta is None:  # the driver steers continuously (evaluated at every stage)
-                delta = steer(y)
-            kc = _lookup(table[:, C["kappa_c"]], s, h, M)
+            kc = _lookup(k_c_col, s, h, M)
             b = vehicle.body_dynamics(car, vx, vy, r, delta, Fx, CLA, CDA, beta)
             dt_ds, dn_ds, dxi_ds = vehicle.curvilinear_rates(n, xi, vx, vy, r, kc)
             sdot = 1.0 / dt_ds
-            return (sdot, dn_ds * sdot, dxi_ds * sdot, b["vx_dot"], b["vy_dot"], b["r_dot"])
+            dy = (sdot, dn_ds * sdot, dxi_ds * sdot, b["vx_dot"], b["vy_dot"], b["r_dot"])
+            tyres = (b["Fy_front"], b["Fy_rear"], b["Fz_front"], b["Fz_rear"])
+            return dy, tyres
+
+        def axpy(y, a, k):
+            return tuple(p + a * q for p, q in zip(y, k))
 
         def step(carry, _):
-            y, Fx_prev, gear = carry
+            y, tyres, gear = carry
             s, n, xi, vx, vy, r = y
             row = _lookup(table, s, h, M)
             delta = steer(y)
-            delta_hold = None if drv.continuous_steering else delta
             # -- longitudinal: feed-forward + P on the target speed, previewed
             tgt = _lookup(spd, s + drv.speed_preview * vx, h, M)
             v_cmd = tgt[0]
@@ -324,27 +338,39 @@ def _build(car: CarParams, wing_fn: Callable, drv: Driver, itg: Integrator, M: i
                 wide = -e_pred * jnp.tanh(row[C["kappa_line"]] / 2e-3)
                 v_cmd = v_cmd - drv.wide_gain * xp.smooth_max0(wide - drv.wide_deadband, 0.2)
             Fx_cmd = resist(vx) + m * (vx * tgt[1] + drv.speed_gain * (v_cmd - vx))
-            # -- limits: engine in gear, traction cap, brakes, friction ellipse left per axle
-            b0 = vehicle.body_dynamics(car, vx, vy, r, delta, Fx_prev, CLA, CDA, beta)
-            mu_f = vehicle.peak_mu(car, b0["Fz_front"]) * b0["Fz_front"]
-            mu_r = vehicle.peak_mu(car, b0["Fz_rear"]) * b0["Fz_rear"]
-            rem_f = car.mu_x_over_mu_y * mu_f * jnp.sqrt(
-                xp.smooth_max0(drv.ellipse_max - (b0["Fy_front"] / mu_f) ** 2, 1e-3))
-            rem_r = car.mu_x_over_mu_y * mu_r * jnp.sqrt(
-                xp.smooth_max0(drv.ellipse_max - (b0["Fy_rear"] / mu_r) ** 2, 1e-3))
+            # -- limits: engine in gear, traction cap, brakes, and what each axle's friction
+            #    ellipse leaves after its lateral force (tyre state of the previous step's last stage)
+            Fyf, Fyr, Fzf, Fzr = tyres
+            grip_f = vehicle.peak_mu(car, Fzf) * Fzf
+            grip_r = vehicle.peak_mu(car, Fzr) * Fzr
+            rem_f = car.mu_x_over_mu_y * grip_f * jnp.sqrt(
+                xp.smooth_max0(drv.ellipse_max - (Fyf / grip_f) ** 2, 1e-3))
+            rem_r = car.mu_x_over_mu_y * grip_r * jnp.sqrt(
+                xp.smooth_max0(drv.ellipse_max - (Fyr / grip_r) ** 2, 1e-3))
             ratio = ratios[gear]
             f_eng, rpm = engine_force(car, vx, ratio, drv.power_band_droop)
             drive_lim = _smin(f_eng, rem_r, 200.0)
             bb = car.brake_balance
             brake_lim = _smin(_smin(rem_f / bb, rem_r / (1.0 - bb), 200.0), car.brake_force_max, 200.0)
             Fx = _sclip(Fx_cmd, -brake_lim, drive_lim, 200.0)
-            # -- RK4 with the controls held over the step
-            k1 = rhs(y, delta_hold, Fx)
-            k2 = rhs(tuple(a + 0.5 * dt * b for a, b in zip(y, k1)), delta_hold, Fx)
-            k3 = rhs(tuple(a + 0.5 * dt * b for a, b in zip(y, k2)), delta_hold, Fx)
-            k4 = rhs(tuple(a + dt * b for a, b in zip(y, k3)), delta_hold, Fx)
-            y_new = tuple(a + dt / 6.0 * (p + 2.0 * q + 2.0 * u + w)
-                          for a, p, q, u, w in zip(y, k1, k2, k3, k4))
+            Fxf_c, Fxr_c, _ = vehicle.split_longitudinal(car, Fx)
+            # -- one step with the longitudinal command held over it
+            # (the steering is re-evaluated at every stage: a continuous-time driver; or held)
+            st = steer if drv.continuous_steering else (lambda _y: delta)
+            k1, _ = rhs(y, delta, Fx)
+            if itg.method == "rk4":
+                y2 = axpy(y, 0.5 * dt, k1)
+                k2, _ = rhs(y2, st(y2), Fx)
+                y3 = axpy(y, 0.5 * dt, k2)
+                k3, _ = rhs(y3, st(y3), Fx)
+                y4 = axpy(y, dt, k3)
+                k4, tyres_new = rhs(y4, st(y4), Fx)
+                y_new = tuple(a + dt / 6.0 * (p + 2.0 * q + 2.0 * u + w)
+                              for a, p, q, u, w in zip(y, k1, k2, k3, k4))
+            else:  # Heun (explicit trapezoidal rule)
+                y2 = axpy(y, dt, k1)
+                k2, tyres_new = rhs(y2, st(y2), Fx)
+                y_new = tuple(a + 0.5 * dt * (p + q) for a, p, q in zip(y, k1, k2))
             # -- gearbox: shift rule on the engine speed at the end of the step
             rpm_new = y_new[3] * ratio / car.wheel_radius / RPM_TO_RAD
             up = (rpm_new > car.rpm_max) & (gear < n_gears - 1)
@@ -353,25 +379,29 @@ def _build(car: CarParams, wing_fn: Callable, drv: Driver, itg: Integrator, M: i
             out = {
                 "s": y_new[0], "n": y_new[1], "xi": y_new[2], "vx": y_new[3], "vy": y_new[4],
                 "r": y_new[5], "delta": delta, "Fx": Fx, "gear": gear + 1, "rpm": rpm,
-                "v_target": tgt[0], "ellipse_front": b0["ellipse_front"], "ellipse_rear": b0["ellipse_rear"],
+                "v_target": tgt[0],
+                # friction-ellipse use as the OCP constrains it (tyre loads of the step start)
+                "ellipse_front": (Fxf_c / (car.mu_x_over_mu_y * grip_f)) ** 2 + (Fyf / grip_f) ** 2,
+                "ellipse_rear": (Fxr_c / (car.mu_x_over_mu_y * grip_r)) ** 2 + (Fyr / grip_r) ** 2,
                 "margin_left": row[C["w_left"]] - car.half_width - n,
                 "margin_right": row[C["w_right"]] - car.half_width + n,
-                "power": b0["power"],
             }
-            return (y_new, Fx, gear_new), out
+            return (y_new, tyres_new, gear_new), out
 
         # initial state: on the line at the start (slowest apex), at the target speed, steady yaw
         row0 = _lookup(table, s0, h, M)
         vx0 = _lookup(v_t, s0, h, M)
         r0 = vx0 * row0[C["kappa_line"]]
-        vy0, _ = steady_corner(vx0, r0, resist(vx0))
+        vy0, d0 = steady_corner(vx0, r0, resist(vx0))
         zero = jnp.zeros_like(vx0)
         y0 = (s0 + zero, row0[C["n_ref"]] + zero, row0[C["chi_ref"]] - jnp.arctan(vy0 / vx0),
               vx0, vy0, r0)
+        b_init = vehicle.body_dynamics(car, vx0, vy0, r0, d0, resist(vx0), CLA, CDA, beta)
+        tyres0 = (b_init["Fy_front"], b_init["Fy_rear"], b_init["Fz_front"], b_init["Fz_rear"])
         rpm_all = vx0 * ratios / car.wheel_radius / RPM_TO_RAD
         gear0 = jnp.clip(jnp.sum(rpm_all > car.rpm_max), 0, n_gears - 1).astype(jnp.int32)
-        body = jax.checkpoint(step) if itg.checkpoint else step
-        _, tr = jax.lax.scan(body, (y0, resist(vx0), gear0), None, length=nsteps, unroll=itg.unroll)
+        body = jax.checkpoint(step, prevent_cse=False) if itg.checkpoint else step
+        _, tr = jax.lax.scan(body, (y0, tyres0, gear0), None, length=nsteps, unroll=itg.unroll)
 
         # lap time: first crossing of s = s0 + L, linear between the straddling steps
         sig = jnp.concatenate([jnp.zeros(1), tr["s"] - s0])
@@ -486,11 +516,23 @@ class ShootingLap:
                     self.driver.friction_margin)
         self.qss_lap_time = q.lap_time
         self.line.s_start = float(self.line.s[int(np.argmin(q.v_cap))])
-        n = int(math.ceil(q.lap_time * itg.steps_margin / itg.dt / itg.steps_bucket)) * itg.steps_bucket
-        self.n_steps = n
-        self._f = _functions(self.car, wing_fn, wing_key, self.driver, itg, self.line.M, n)
+        self._wing_key = wing_key
+        self._set_steps(q.lap_time * itg.steps_margin)
         self._args = (jnp.asarray(self.line.table), jnp.float64(self.line.length),
                       jnp.float64(self.line.s_start))
+
+    def _set_steps(self, horizon_s: float) -> None:
+        itg = self.integrator
+        self.n_steps = int(math.ceil(horizon_s / itg.dt / itg.steps_bucket)) * itg.steps_bucket
+        self._f = _functions(self.car, self.wing_fn, self._wing_key, self.driver, itg, self.line.M,
+                             self.n_steps)
+
+    def _retry(self, value) -> bool:
+        """After a lap that did not reach the line within the horizon: lengthen it (once per call)."""
+        if np.all(np.isfinite(np.asarray(value))) or self.n_steps * self.integrator.dt > 3 * self.qss_lap_time:
+            return False
+        self._set_steps(self.n_steps * self.integrator.dt * 1.5)
+        return True
 
     # -- pure functions ---------------------------------------------------------------
     def lap_time_fn(self, theta):
@@ -505,23 +547,34 @@ class ShootingLap:
         return theta
 
     # -- jitted evaluations ------------------------------------------------------------
+    def _call(self, name, theta):
+        out = self._f[name](theta, *self._args)
+        first = out["lap_time"] if isinstance(out, dict) else (out[0] if isinstance(out, tuple) else out)
+        if self._retry(first):
+            out = self._f[name](theta, *self._args)
+        return out
+
     def lap_time(self, theta=None) -> float:
-        return float(self._f["lap"](self._theta(theta), *self._args))
+        """Lap time [s] (NaN if the car did not complete the lap)."""
+        return float(self._call("lap", self._theta(theta)))
 
     def value_and_grad(self, theta=None) -> tuple[float, np.ndarray]:
-        T, g = self._f["vag"](self._theta(theta), *self._args)
+        """Lap time [s] and ``jax.grad`` of it [s per design unit] (reverse mode)."""
+        T, g = self._call("vag", self._theta(theta))
         return float(T), np.asarray(g)
 
     def batch_lap_time(self, thetas) -> np.ndarray:
-        return np.asarray(self._f["batch_lap"](jnp.asarray(thetas, dtype=jnp.float64), *self._args))
+        return np.asarray(self._call("batch_lap", jnp.asarray(thetas, dtype=jnp.float64)))
 
     def batch_value_and_grad(self, thetas) -> tuple[np.ndarray, np.ndarray]:
-        T, g = self._f["batch_vag"](jnp.asarray(thetas, dtype=jnp.float64), *self._args)
+        """``jax.vmap`` of value_and_grad over a batch (B, n_design) of designs."""
+        T, g = self._call("batch_vag", jnp.asarray(thetas, dtype=jnp.float64))
         return np.asarray(T), np.asarray(g)
 
     def simulate(self, theta=None) -> ShootResult:
+        """One lap with all traces (up to the crossing of the lap line)."""
         theta = self._theta(theta)
-        out = self._f["run"](theta, *self._args)
+        out = self._call("run", theta)
         lap = float(out["lap_time"])
         k = int(out["n_steps_lap"])
         tr = {key: np.asarray(v)[: k + 1] for key, v in out["traces"].items()}

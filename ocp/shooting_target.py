@@ -33,6 +33,7 @@ jax.config.update("jax_enable_x64", True)
 
 V_TOP = 150.0  # [m/s] ceiling of the target (never reached: the physics limits top speed)
 REM_EPS = 1.0e3**2  # [N^2] smoothing of the remaining-grip sqrt
+V_SMOOTH = 0.5  # [m/s] smoothing of min(cornering speed, braking envelope)
 
 
 def axle_grip(car: CarParams, v, CLA, beta_f):
@@ -82,11 +83,15 @@ def brake_decel(car: CarParams, v, kappa, CLA, CDA, beta_f, margin=1.0):
     return (brake + res) / car.mass
 
 
-def target_speed(car: CarParams, kappa_line, dsig, CLA, CDA, beta_f, margin=0.95):
+def target_speed(car: CarParams, kappa_line, dsig, CLA, CDA, beta_f, margin=0.95, smooth_v=V_SMOOTH):
     """Limit speed [m/s] at the M nodes of a closed line: min(cornering speed, braking envelope).
 
     ``kappa_line`` (M,) curvature of the line at its nodes, ``dsig`` (M,) the
     line's arc length from node i to node i+1.  Differentiable in the aero.
+    The minimum is smoothed over ``smooth_v`` [m/s] (``v_cap - smooth_max0(v_cap - v_brake)``,
+    at most ``smooth_v / 2`` below the hard minimum): with a hard minimum the node
+    where the braking curve meets the cornering limit jumps from node to node as
+    the design changes, and the lap time inherits a saw-tooth derivative.
     """
     M = kappa_line.shape[0]
     v_cap = cornering_speed(car, kappa_line, CLA, beta_f, margin)
@@ -101,7 +106,8 @@ def target_speed(car: CarParams, kappa_line, dsig, CLA, CDA, beta_f, margin=0.95
         a0 = brake_decel(car, v_next, km, CLA, CDA, beta_f, margin)
         v_half = jnp.sqrt(v_next**2 + h * a0)
         a1 = brake_decel(car, v_half, km, CLA, CDA, beta_f, margin)
-        v = jnp.minimum(cap, jnp.sqrt(v_next**2 + 2.0 * h * a1))
+        v_brake = jnp.sqrt(v_next**2 + 2.0 * h * a1)
+        v = cap - xp.smooth_max0(cap - v_brake, smooth_v) if smooth_v else jnp.minimum(cap, v_brake)
         return v, v
 
     _, vr = jax.lax.scan(back, v_cap[i0], xs)
