@@ -37,17 +37,27 @@ def run(backend, tracks, a, **kw):
     return time.perf_counter() - t0, r
 
 
-def balance(r, assignment, n_workers) -> tuple[float, float]:
-    """From the per-track solve times of every evaluation: (sum of solve times, sum over
-    evaluations of the busiest worker's share) = the serial and ideal pinned-parallel solve time."""
-    total = busiest = 0.0
-    for times in r.history.track_solve_s:
-        load = np.zeros(n_workers)
-        for w, t in zip(assignment, times):
-            load[w] += t
-        total += load.sum()
-        busiest += load.max()
-    return total, busiest
+def critical_path(r, key: str = "track_cpu_s") -> tuple[float, float]:
+    """(total, critical path) of the per-track solve times of run ``r`` (CPU by default, or wall with
+    ``key="track_solve_s"``): per evaluation, the busiest worker process's seconds (grouped by the pid
+    that solved each track).  CPU time does not grow when other programs share the cores, so the CPU
+    critical path / serial CPU total is the wall-time ratio an otherwise idle machine would show,
+    less start-up and transfers."""
+    total = crit = 0.0
+    for times, pids in zip(getattr(r.history, key), r.history.track_pid):
+        per = {}
+        for c, p in zip(times, pids):
+            per[p] = per.get(p, 0.0) + c
+        total += sum(per.values())
+        crit += max(per.values())
+    return total, crit
+
+
+def cpu_pressure() -> str:
+    try:
+        return open("/proc/pressure/cpu").readline().split()[1]  # some avg10=...
+    except OSError:
+        return "n/a"
 
 
 def main(argv=None) -> int:
@@ -55,31 +65,39 @@ def main(argv=None) -> int:
     ap.add_argument("--ds", type=float, default=4.0, help="grid step [m] (default 4)")
     ap.add_argument("--max-evals", type=int, default=8, help="season evaluations (default 8)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--placement", default="dynamic", choices=["dynamic", "pinned"],
+                    help="how the local processes share the tracks (default dynamic)")
     ap.add_argument("--dask", action="store_true", help="also time a dask LocalCluster of the same size")
     ap.add_argument("--parallel-first", action="store_true", help="run the parallel case before the serial one")
     ap.add_argument("--verbose", action="store_true", help="per-evaluation progress on stderr")
     a = ap.parse_args(argv)
     tracks = bundled_names()
     print(f"season of {len(tracks)} tracks ({', '.join(tracks)}), ds {a.ds} m, {a.max_evals} evaluations; "
-          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f} at start")
+          f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}, CPU pressure {cpu_pressure()} at start")
 
     order = ["processes", "serial"] if a.parallel_first else ["serial", "processes"]
     runs = {}
     for b in order:
-        runs[b] = run(b, tracks, a, n_workers=a.workers if b == "processes" else None)
+        runs[b] = run(b, tracks, a, **(dict(n_workers=a.workers, placement=a.placement) if b == "processes" else {}))
         w, r = runs[b]
-        print(f"  {b:9s}: wall {w:7.1f} s  weighted lap {r.lap:.6f} s  {r.n_evals} evaluations, "
-              f"{r.n_solves} OCP solves ({r.message}); load average {os.getloadavg()[0]:.2f}")
+        label = f"processes ({a.placement})" if b == "processes" else b
+        print(f"  {label:20s}: wall {w:7.1f} s  weighted lap {r.lap:.6f} s  {r.n_evals} evaluations, "
+              f"{r.n_solves} OCP solves ({r.message}); load average {os.getloadavg()[0]:.2f}, "
+              f"CPU pressure {cpu_pressure()}")
     (ws, rs), (wp, rp) = runs["serial"], runs["processes"]
     ratio = wp / ws
     print(f"parallel / serial wall = {wp:.1f} / {ws:.1f} = {ratio:.3f}  (target <= {TARGET}: "
           f"{'PASS' if ratio <= TARGET else 'FAIL'})")
-    names = list(rp.backend["assignment"])
-    workers = rp.backend["workers"]
-    assign = [workers.index(rp.backend["assignment"][n]) for n in names]
-    tot, busy = balance(rp, assign, len(workers))
-    print(f"  pinning {rp.backend['assignment']}: solve time {tot:.1f} s in total, {busy:.1f} s on the busiest "
-          f"worker per evaluation -> best pinned ratio {busy / tot:.3f} before start-up and transfer")
+    cs, _ = critical_path(rs)
+    cp_tot, cp = critical_path(rp)
+    print(f"  CPU time of the solves: serial {cs:.1f} s; parallel {cp_tot:.1f} s in all, {cp:.1f} s on the "
+          f"critical path (busiest worker per evaluation) -> CPU ratio {cp / cs:.3f} (the wall ratio of an "
+          f"idle machine, before start-up and transfers)")
+    _, ws_solves = critical_path(rs, "track_solve_s")
+    _, wp_solves = critical_path(rp, "track_solve_s")
+    print(f"  wall in the solves (critical path): serial {ws_solves:.1f} s, parallel {wp_solves:.1f} s; outside "
+          f"them (start-up, builds, transfers, Newton steps): serial {ws - ws_solves:.1f} s, parallel "
+          f"{wp - wp_solves:.1f} s")
     d_lap = abs(rs.lap - rp.lap)
     d_theta = float(np.abs(rs.theta - rp.theta).max())
     print(f"  same answer: |d weighted lap| {d_lap:.1e} s, max |d theta| {d_theta:.1e} "

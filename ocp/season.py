@@ -156,8 +156,10 @@ class TrackEval:
     warm: bool = False  # started from the accepted iterate's solution
     cold_retry: bool = False  # the warm start failed and a cold start was used
     wall_s: float = 0.0  # solve + gradient + Hessian on the worker
+    cpu_s: float = 0.0  # CPU time of the same (the worker process's, so robust to other load)
     error: str = ""
     pid: int = 0
+    state: object = field(default=None, repr=False)  # the solution (Warm), when the master keeps it
 
 
 @dataclass
@@ -218,27 +220,46 @@ class TrackEvaluator:
 
     def evaluate(self, theta, tag: int, accept: int | None = None, hessian: bool = True,
                  keep: bool = True) -> TrackEval:
+        """Pinned placement: the accepted iterate lives here (see the class docstring)."""
         if accept is not None:
             self.accept(accept)
         self.trials.clear()  # rejected trials are never needed again
-        t0 = time.perf_counter()
+        ev, sol = self._evaluate(theta, tag, self.accepted, hessian)
+        if keep and sol is not None:
+            self.trials[tag] = sol
+        return ev
+
+    def evaluate_from(self, theta, tag: int, warm, hessian: bool = True) -> TrackEval:
+        """Dynamic placement: start from ``warm`` (the accepted iterate's solution, kept by the
+        caller; None = cold) and ship the new solution back in ``TrackEval.state``."""
+        ev, sol = self._evaluate(theta, tag, warm, hessian)
+        ev.state = sol
+        return ev
+
+    def _evaluate(self, theta, tag, warm, hessian):
+        t0, c0 = time.perf_counter(), time.process_time()
         theta = np.asarray(theta, float)
-        res, retry, err = self._solve(theta, self.accepted)
+        res, retry, err = self._solve(theta, warm)
         if res is None:
             n = len(theta)
             return TrackEval(self.name, tag, False, float("inf"), np.full(n, np.nan), None, cold_retry=retry,
-                             wall_s=time.perf_counter() - t0, error=err, pid=os.getpid())
-        if keep:
-            self.trials[tag] = self.ocp._last
+                             wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0, error=err,
+                             pid=os.getpid()), None
+        sol = self.ocp._last
         H = self.ocp.design_hessian() if hessian else None
         return TrackEval(self.name, tag, True, res.lap_time, np.asarray(res.dT_dtheta, float).copy(), H,
                          objective=res.objective, iterations=res.iterations, status=res.status,
-                         warm=self.accepted is not None and not retry, cold_retry=retry,
-                         wall_s=time.perf_counter() - t0, pid=os.getpid())
+                         warm=warm is not None and not retry, cold_retry=retry,
+                         wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0,
+                         pid=os.getpid()), sol
 
     def laps_at(self, thetas) -> list[TrackEval]:
         """Laps at each design, each warm-started from the accepted iterate; the state is unchanged."""
-        return [self.evaluate(th, -1 - k, hessian=False, keep=False) for k, th in enumerate(thetas)]
+        return [self._evaluate(th, -1 - k, self.accepted, False)[0] for k, th in enumerate(thetas)]
+
+    def laps_from(self, thetas, warm) -> list[TrackEval]:
+        """Laps at each design, each warm-started from ``warm``."""
+        return [self._evaluate(th, -1 - k, warm, False)[0] for k, th in enumerate(thetas)]
 
     def single_optimum(self, theta0=None, max_solves: int = 25, gtol: float = 1e-4, radius: float = 0.5,
                        min_gain_s: float = 1e-5) -> dict:
@@ -257,21 +278,30 @@ _REGISTRY: dict[tuple[str, int], TrackEvaluator] = {}
 
 
 def _run(session: str, index: int, method: str, args: tuple = (), kwargs: dict | None = None,
-         job: TrackJob | None = None):
-    """The one entry point of every worker call: build (``job``) or look up the evaluator and call it."""
+         job: TrackJob | None = None, fresh: bool = False):
+    """The one entry point of every worker call: look up (or, from ``job``, build) the track's
+    evaluator in this process and call ``method`` on it, with single-threaded BLAS."""
     key = (session, index)
-    if job is not None:
+    if job is not None and (fresh or key not in _REGISTRY):
         with blas_threads(1):
             _REGISTRY[key] = TrackEvaluator(job)
     ev = _REGISTRY.get(key)
+    if method == "drop":
+        _REGISTRY.pop(key, None)
+        return None
     if ev is None:
         raise SeasonError(f"track #{index} of season {session[:8]} has no evaluator on this worker "
                           f"(pid {os.getpid()}; was the worker restarted?)")
-    if method == "drop":
-        del _REGISTRY[key]
-        return None
     with blas_threads(1):
         return getattr(ev, method)(*args, **(kwargs or {}))
+
+
+def _drop_session(session: str) -> int:
+    """Free every evaluator of ``session`` in this process (dynamic placement: any process may hold any)."""
+    keys = [k for k in _REGISTRY if k[0] == session]
+    for k in keys:
+        del _REGISTRY[k]
+    return len(keys)
 
 
 def _worker_init() -> None:
@@ -279,7 +309,8 @@ def _worker_init() -> None:
         os.environ.setdefault(k, v)
 
 
-def _worker_pid() -> int:
+def _worker_pid(hold_s: float = 0.0) -> int:
+    time.sleep(hold_s)  # a short hold makes every process of a pool take one of the start-up pings
     return os.getpid()
 
 
@@ -361,10 +392,23 @@ def assign_tracks(costs: Sequence[float], n_workers: int) -> list[int]:
 
 
 # -- back ends ------------------------------------------------------------------
+PLACEMENTS = ("pinned", "dynamic")
+
+
 class _Backend:
-    """Runs one call per track on the track's own process; results in track order."""
+    """Runs one call per track and returns the results in track order.
+
+    ``placement="pinned"``: every track lives on one worker for the whole run
+    (its OCP and its accepted iterate's solution stay there).  ``"dynamic"``:
+    any worker runs any track, longest first from one queue (a worker that
+    finishes early takes the next track); the caller keeps the accepted
+    solutions and ships them with each call, and a worker builds a track's OCP
+    the first time it runs it.  Both give the same numbers: a solve depends on
+    the design and the starting point only, not on which OCP object runs it.
+    """
 
     name = "?"
+    placement = "pinned"
 
     def __init__(self, jobs: Sequence[TrackJob]):
         self.jobs = list(jobs)
@@ -372,22 +416,31 @@ class _Backend:
         self.assignment = [0] * len(self.jobs)
         self.workers: list[str] = ["local"]
 
+    @property
+    def stateless(self) -> bool:
+        return self.placement == "dynamic"
+
     def start(self) -> list[dict]:
-        return self.map("info", jobs=True)
+        return self.map("info", jobs=True, fresh=True)
 
     def map(self, method: str, args: Sequence[tuple] | None = None, kwargs: Sequence[dict] | None = None,
-            jobs: bool = False) -> list:
+            jobs: bool = False, fresh: bool = False, cost: Sequence[float] | None = None) -> list:
+        """``method(*args[i], **kwargs[i])`` on every track's evaluator; ``jobs`` ships the track jobs
+        (build if missing, or anew with ``fresh``); ``cost`` orders a dynamic queue, biggest first."""
         n = len(self.jobs)
         args = list(args) if args is not None else [()] * n
         kwargs = list(kwargs) if kwargs is not None else [{}] * n
-        return self._map(method, args, kwargs, jobs)
+        order = sorted(range(n), key=lambda i: (-cost[i], i)) if cost is not None else list(range(n))
+        return self._map(method, args, kwargs, jobs or self.stateless, fresh, order)
 
-    def _map(self, method, args, kwargs, jobs):  # pragma: no cover - abstract
+    def _map(self, method, args, kwargs, jobs, fresh, order):  # pragma: no cover - abstract
         raise NotImplementedError
 
     def describe(self) -> dict:
-        return {"backend": self.name, "workers": self.workers,
-                "assignment": {j.track.name: self.workers[w] for j, w in zip(self.jobs, self.assignment)}}
+        d = {"backend": self.name, "placement": self.placement, "workers": self.workers}
+        if self.placement == "pinned":
+            d["assignment"] = {j.track.name: self.workers[w] for j, w in zip(self.jobs, self.assignment)}
+        return d
 
     def close(self) -> None:
         pass
@@ -396,39 +449,54 @@ class _Backend:
 class SerialBackend(_Backend):
     name = "serial"
 
-    def _map(self, method, args, kwargs, jobs):
-        return [_run(self.session, i, method, args[i], kwargs[i], self.jobs[i] if jobs else None)
+    def __init__(self, jobs, placement: str = "pinned"):
+        super().__init__(jobs)
+        self.placement = placement
+
+    def _map(self, method, args, kwargs, jobs, fresh, order):
+        return [_run(self.session, i, method, args[i], kwargs[i], self.jobs[i] if jobs else None, fresh)
                 for i in range(len(self.jobs))]
 
     def close(self) -> None:
-        for i in range(len(self.jobs)):
-            _REGISTRY.pop((self.session, i), None)
+        _drop_session(self.session)
 
 
 class ProcessBackend(_Backend):
-    """Local worker processes, each a single-process executor holding its tracks' evaluators."""
+    """Local worker processes (``spawn``; single-threaded numerics, :data:`THREAD_ENV`).
+
+    Pinned: one single-process executor per worker, each track submitted to its own.
+    Dynamic: one executor of ``n`` processes fed longest-first.
+    """
 
     name = "processes"
 
-    def __init__(self, jobs, n_workers: int | None = None, mp_context: str = "spawn"):
+    def __init__(self, jobs, n_workers: int | None = None, placement: str = "dynamic",
+                 mp_context: str = "spawn"):
         super().__init__(jobs)
         import multiprocessing as mp
 
+        self.placement = placement
         n = max(1, min(n_workers or os.cpu_count() or 1, len(self.jobs)))
         self.assignment = assign_tracks([j.track.length / j.ds for j in self.jobs], n)
         ctx = mp.get_context(mp_context)
         self.pools: list[ProcessPoolExecutor] = []
         with single_thread_env():  # the workers inherit the environment when they are spawned
-            for _ in range(n):
-                self.pools.append(ProcessPoolExecutor(1, mp_context=ctx, initializer=_worker_init))
-            pids = [f.result() for f in [p.submit(_worker_pid) for p in self.pools]]  # start them now
+            if placement == "pinned":
+                self.pools = [ProcessPoolExecutor(1, mp_context=ctx, initializer=_worker_init) for _ in range(n)]
+                pids = [f.result() for f in [p.submit(_worker_pid) for p in self.pools]]  # start them now
+            else:
+                self.pools = [ProcessPoolExecutor(n, mp_context=ctx, initializer=_worker_init)]
+                futs = [self.pools[0].submit(_worker_pid, 0.2) for _ in range(n)]
+                pids = sorted({f.result() for f in futs})
         self.workers = [f"pid {p}" for p in pids]
 
-    def _map(self, method, args, kwargs, jobs):
-        futs = [self.pools[self.assignment[i]].submit(_run, self.session, i, method, args[i], kwargs[i],
-                                                      self.jobs[i] if jobs else None)
-                for i in range(len(self.jobs))]
-        return [f.result() for f in futs]
+    def _map(self, method, args, kwargs, jobs, fresh, order):
+        futs = {}
+        for i in order:
+            pool = self.pools[self.assignment[i]] if self.placement == "pinned" else self.pools[0]
+            futs[i] = pool.submit(_run, self.session, i, method, args[i], kwargs[i],
+                                  self.jobs[i] if jobs else None, fresh)
+        return [futs[i].result() for i in range(len(self.jobs))]
 
     def close(self) -> None:
         for p in self.pools:
@@ -437,12 +505,15 @@ class ProcessBackend(_Backend):
 
 
 class DaskBackend(_Backend):
-    """A dask.distributed cluster: each track pinned to one worker (``workers=[addr]``, ``pure=False``)."""
+    """A dask.distributed cluster.  Pinned (default): each track on one worker (``workers=[addr]``,
+    ``pure=False``), its evaluator in the worker process's registry.  Dynamic: the scheduler places
+    the tasks; the track jobs are scattered to every worker once."""
 
     name = "dask"
 
-    def __init__(self, jobs, scheduler, timeout: float = 30.0):
+    def __init__(self, jobs, scheduler, timeout: float = 30.0, placement: str = "pinned"):
         super().__init__(jobs)
+        self.placement = placement
         try:
             from distributed import Client
         except ImportError:
@@ -464,39 +535,48 @@ class DaskBackend(_Backend):
         self.workers = sorted(self.client.scheduler_info(n_workers=-1)["workers"])
         n = min(len(self.workers), len(self.jobs))
         self.assignment = assign_tracks([j.track.length / j.ds for j in self.jobs], n)
+        self._job_refs = (self.client.scatter(self.jobs, broadcast=True, hash=False)
+                          if placement == "dynamic" else self.jobs)
 
-    def _map(self, method, args, kwargs, jobs):
-        futs = [self.client.submit(_run, self.session, i, method, args[i], kwargs[i],
-                                   self.jobs[i] if jobs else None,
-                                   workers=[self.workers[self.assignment[i]]], allow_other_workers=False,
-                                   pure=False, key=f"season-{method}-{i}-{uuid.uuid4().hex[:12]}")
-                for i in range(len(self.jobs))]
-        return self.client.gather(futs)
+    def _map(self, method, args, kwargs, jobs, fresh, order):
+        futs = {}
+        for i in order:
+            where = (dict(workers=[self.workers[self.assignment[i]]], allow_other_workers=False)
+                     if self.placement == "pinned" else {})
+            futs[i] = self.client.submit(_run, self.session, i, method, args[i], kwargs[i],
+                                         self._job_refs[i] if jobs else None, fresh, pure=False,
+                                         key=f"season-{method}-{i}-{uuid.uuid4().hex[:12]}", **where)
+        return self.client.gather([futs[i] for i in range(len(self.jobs))])
 
     def close(self) -> None:
         try:
-            self.map("drop")
-        except Exception:  # noqa: BLE001 - best effort: the session's evaluators are freed with the workers anyway
+            self.client.run(_drop_session, self.session)
+        except Exception:  # noqa: BLE001 - best effort: the evaluators go with the workers anyway
             pass
         if self._own:
             self.client.close()
 
 
-def make_backend(jobs, backend: str | None = None, *, scheduler=None, n_workers: int | None = None) -> _Backend:
-    """``backend`` None picks "dask" when a scheduler is given, else "processes"."""
+def make_backend(jobs, backend: str | None = None, *, scheduler=None, n_workers: int | None = None,
+                 placement: str | None = None) -> _Backend:
+    """``backend`` None picks "dask" when a scheduler is given, else "processes".  ``placement``
+    None is "dynamic" for local processes (measured faster: see benchmarks/bench_season.py) and
+    "pinned" for dask and serial runs."""
     if backend is None:
         backend = "dask" if scheduler is not None else "processes"
     if backend not in BACKENDS:
         raise SeasonError(f"unknown back end {backend!r}; choose one of {', '.join(BACKENDS)}")
+    if placement is not None and placement not in PLACEMENTS:
+        raise SeasonError(f"unknown placement {placement!r}; choose one of {', '.join(PLACEMENTS)}")
     if backend == "dask":
         if scheduler is None:
             raise SeasonError("the dask back end needs a scheduler address (--scheduler ADDR) or a Client")
-        return DaskBackend(jobs, scheduler)
+        return DaskBackend(jobs, scheduler, placement=placement or "pinned")
     if scheduler is not None:
         raise SeasonError(f"a scheduler was given but the back end is {backend!r}")
     if backend == "processes":
-        return ProcessBackend(jobs, n_workers)
-    return SerialBackend(jobs)
+        return ProcessBackend(jobs, n_workers, placement=placement or "dynamic")
+    return SerialBackend(jobs, placement=placement or "pinned")
 
 
 # -- the optimiser --------------------------------------------------------------
@@ -599,6 +679,8 @@ class SeasonHistory:
     track_gradients: list = field(default_factory=list)  # (n_tracks, n)
     track_iterations: list = field(default_factory=list)  # Ipopt iterations per track
     track_solve_s: list = field(default_factory=list)  # per-track solve wall on the worker
+    track_cpu_s: list = field(default_factory=list)  # per-track solve CPU time on the worker
+    track_pid: list = field(default_factory=list)  # which worker process solved it
     accepted: list = field(default_factory=list)
     rho: list = field(default_factory=list)
     radius: list = field(default_factory=list)
@@ -653,12 +735,13 @@ class Season:
     ``backend``: "serial", "processes" (default) or "dask" (default when
     ``scheduler`` is given: an address or a ``distributed.Client``);
     ``n_workers`` caps the local processes (default: CPU count, at most one
-    per track).
+    per track); ``placement``: "pinned" or "dynamic" (see :class:`_Backend`;
+    default dynamic for local processes, pinned otherwise).
     """
 
     def __init__(self, tracks, weights=None, *, ds: float = 2.0, model: str | AeroModel = DEFAULT_LAP_MODEL,
-                 backend: str | None = None, scheduler=None, n_workers: int | None = None, car=None,
-                 ipopt=None, progress: bool = True):
+                 backend: str | None = None, scheduler=None, n_workers: int | None = None,
+                 placement: str | None = None, car=None, ipopt=None, progress: bool = True):
         specs = parse_tracks(tracks) if isinstance(tracks, str) or all(isinstance(t, str) for t in tracks) else None
         self.track_objs = load_tracks(specs) if specs is not None else list(tracks)
         self.names = [t.name for t in self.track_objs]
@@ -671,7 +754,8 @@ class Season:
         self.progress = progress
         self.jobs = [TrackJob(t, self.ds, self.model, car, ipopt) for t in self.track_objs]
         t0 = time.perf_counter()
-        self.backend = make_backend(self.jobs, backend, scheduler=scheduler, n_workers=n_workers)
+        self.backend = make_backend(self.jobs, backend, scheduler=scheduler, n_workers=n_workers,
+                                    placement=placement)
         try:
             self.worker_info = self.backend.start()
         except BaseException:
@@ -679,13 +763,15 @@ class Season:
             raise
         self.start_s = time.perf_counter() - t0
         self._tag = 0
-        self._pending = None  # tag accepted by the optimiser, not yet told to the workers
+        self._pending = None  # pinned: tag accepted by the optimiser, not yet told to the workers
+        self._states = [None] * len(self.jobs)  # dynamic: the accepted iterate's solution per track
+        self._cost = [j.track.length / j.ds for j in self.jobs]  # dynamic queue order: last solve time
         desc = self.backend.describe()
         self._log(f"season: {len(self.names)} tracks on {desc['backend']} "
-                  f"({len(set(self.backend.assignment))} worker(s)), ds {self.ds} m, aero {self.model.name}, "
-                  f"started in {self.start_s:.1f} s; weights "
+                  f"({len(desc['workers'])} worker(s), {desc['placement']}), ds {self.ds} m, "
+                  f"aero {self.model.name}, started in {self.start_s:.1f} s; weights "
                   + ", ".join(f"{n} {w:.3f}" for n, w in zip(self.names, self.weights)))
-        for n, w in desc["assignment"].items():
+        for n, w in desc.get("assignment", {}).items():
             self._log(f"  {n} -> {w}")
 
     def _log(self, msg: str) -> None:
@@ -705,15 +791,31 @@ class Season:
 
     # -- evaluations ----------------------------------------------------------
     def evaluate(self, theta, *, reset: bool = False) -> tuple[list[TrackEval], int]:
-        """Solve every track at ``theta`` (warm from the accepted iterate); returns (evals, tag)."""
+        """Solve every track at ``theta`` warm-started from the accepted iterate (cold after
+        ``reset``); returns (evals in track order, tag)."""
         self._tag += 1
         tag, acc, self._pending = self._tag, self._pending, None
-        if reset:
-            self.backend.map("reset")
-            acc = None
         th = self.space.validate(theta)
-        evals = self.backend.map("evaluate", [(th, tag, acc)] * len(self.jobs))
+        n = len(self.jobs)
+        if self.backend.stateless:
+            if reset:
+                self._states = [None] * n
+            evals = self.backend.map("evaluate_from", [(th, tag, self._states[i]) for i in range(n)],
+                                     cost=self._cost)
+        else:
+            if reset:
+                self.backend.map("reset")
+                acc = None
+            evals = self.backend.map("evaluate", [(th, tag, acc)] * n)
+        self._cost = [e.wall_s for e in evals]
         return evals, tag
+
+    def accept(self, tag: int, evals: Sequence[TrackEval]) -> None:
+        """Make evaluation ``tag`` the accepted iterate: the next trials start from its solutions."""
+        if self.backend.stateless:
+            self._states = [e.state for e in evals]
+        else:
+            self._pending = tag  # told to the workers with the next call
 
     def _flush_accept(self) -> None:
         if self._pending is not None:
@@ -765,7 +867,7 @@ class Season:
             return lap, g * D, H * np.outer(D, D), tag
 
         def accept(tag):
-            self._pending = tag
+            self.accept(tag, store[tag][1])
 
         def record(info):
             theta, evals, lap, g = store[info["token"]]
@@ -777,6 +879,8 @@ class Season:
             hist.track_gradients.append(np.array([e.grad for e in evals]))
             hist.track_iterations.append([e.iterations for e in evals])
             hist.track_solve_s.append([e.wall_s for e in evals])
+            hist.track_cpu_s.append([e.cpu_s for e in evals])
+            hist.track_pid.append([e.pid for e in evals])
             hist.accepted.append(bool(info["accepted"]))
             hist.rho.append(info["rho"])
             hist.radius.append(info["radius"])
@@ -784,6 +888,8 @@ class Season:
             hist.cda.append(cda)
             hist.cop.append(cop)
             hist.wall.append(time.perf_counter() - t0)
+            for e in evals:  # accepted solutions are with self.accept(); the rest is not needed
+                e.state = None
             gz = g * D
             what = "start" if len(hist) == 1 else ("accepted" if info["accepted"] else "rejected")
             self._log(f"  season eval {len(hist):3d}: weighted lap {lap:.5f} s  |dT/dz| "
@@ -813,7 +919,7 @@ class Season:
         self._flush_accept()
         th = None if theta0 is None else self.space.validate(theta0)
         t0 = time.perf_counter()
-        out = self.backend.map("single_optimum", [(th, max_solves, gtol)] * len(self.jobs))
+        out = self.backend.map("single_optimum", [(th, max_solves, gtol)] * len(self.jobs), cost=self._cost)
         for o in out:
             self._log(f"  {o['track']} alone: lap {o['lap']:.5f} s after {o['n_solves']} solves "
                       f"({o['message']}; {o['wall_s']:.1f} s)")
@@ -825,15 +931,20 @@ class Season:
         the track's accepted iterate (after :meth:`optimise`: the season optimum) or cold before."""
         self._flush_accept()
         thetas = [self.space.validate(d) for d in designs]
-        per_track = self.backend.map("laps_at", [(thetas,)] * len(self.jobs))
+        n = len(self.jobs)
+        if self.backend.stateless:
+            per_track = self.backend.map("laps_from", [(thetas, self._states[i]) for i in range(n)],
+                                         cost=self._cost)
+        else:
+            per_track = self.backend.map("laps_at", [(thetas,)] * n)
         return np.array([[ev[k].lap for ev in per_track] for k in range(len(thetas))], float)
 
 
 def season_optimum(tracks, weights=None, *, ds: float = 2.0, model: str | AeroModel = DEFAULT_LAP_MODEL,
                    theta0=None, backend: str | None = None, scheduler=None, n_workers: int | None = None,
-                   max_evals: int = 25, gtol: float = 1e-4, on_eval: Callable | None = None,
-                   progress: bool = True) -> SeasonResult:
+                   placement: str | None = None, max_evals: int = 25, gtol: float = 1e-4,
+                   on_eval: Callable | None = None, progress: bool = True) -> SeasonResult:
     """The season-optimal wing in one call (starts and stops the workers); see :class:`Season`."""
     with Season(tracks, weights, ds=ds, model=model, backend=backend, scheduler=scheduler,
-                n_workers=n_workers, progress=progress) as s:
+                n_workers=n_workers, placement=placement, progress=progress) as s:
         return s.optimise(theta0, max_evals=max_evals, gtol=gtol, on_eval=on_eval)

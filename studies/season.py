@@ -34,12 +34,14 @@ def log(msg: str) -> None:
 
 def run_season(tracks, weights=None, out_dir: str | Path | None = "season-out", *, ds: float = 2.0,
                model: str = DEFAULT_LAP_MODEL, scheduler=None, workers: int | None = None, serial: bool = False,
-               max_evals: int = 25, single: bool = True, single_max_solves: int = 25, plot: bool = True,
+               placement: str | None = None, max_evals: int = 25, single: bool = True, single_max_solves: int = 25, plot: bool = True,
                progress: bool = True) -> dict:
     """Run the study; returns the summary (also written to ``out_dir/season.json``).
 
     ``tracks``: "T1,T2,..." or a list; ``weights``: "w1,w2,...", a list or None (equal);
-    ``scheduler``: dask scheduler address (or Client); ``serial``: no worker processes.
+    ``scheduler``: dask scheduler address (or Client); ``serial``: no worker processes;
+    ``placement``: "dynamic" or "pinned" (see :mod:`ocp.season`; default dynamic for local
+    processes, pinned on dask).
     ``single=False`` skips the single-track optima and the cross table.
     """
     t_start = time.perf_counter()
@@ -61,7 +63,7 @@ def run_season(tracks, weights=None, out_dir: str | Path | None = "season-out", 
     if serial and scheduler is not None:
         raise SeasonError("--serial and --scheduler exclude each other")
     with Season(specs, weights, ds=ds, model=model, backend=backend, scheduler=scheduler, n_workers=workers,
-                progress=progress) as season:
+                placement=placement, progress=progress) as season:
         names, w = season.names, season.weights
         res = season.optimise(sp.baseline, max_evals=max_evals, on_eval=write_history)
         baseline_laps = np.asarray(res.history.track_laps[0], float)  # the first evaluation is the baseline
@@ -167,7 +169,7 @@ def plot_season(summary: dict, history, path) -> Path:
               label="season wing vs track's own optimum (that track)")
         a.bar(x + 0.2, [pt[n]["season_cost_of_this_wing_s"] for n in names], 0.4, color="C1",
               label="track's own wing vs season wing (weighted season lap)")
-        a.legend(fontsize=8)
+        a.legend(fontsize=8, loc="best")
     a.axhline(0, color="0.4", lw=0.8)
     a.set_xticks(x, names, rotation=15)
     a.set(ylabel="lap-time difference [s]", title="cost of one wing for all tracks")
@@ -234,6 +236,9 @@ def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
     ap.add_argument("--aero", default=DEFAULT_LAP_MODEL)
     ap.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPUs, <= tracks)")
     ap.add_argument("--serial", action="store_true", help="no worker processes: the tracks one after the other")
+    ap.add_argument("--placement", choices=["dynamic", "pinned"], default=None,
+                    help="tracks to workers: any free worker, longest first (default for local processes) "
+                         "or each track on one worker (default on dask)")
     ap.add_argument("--max-evals", type=int, default=25, help="season evaluations at most (one solve per track each)")
     ap.add_argument("--no-single", action="store_true", help="skip the single-track optima and the cross table")
     ap.add_argument("--out", default="season-out", metavar="DIR")
@@ -242,7 +247,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
 
 def run_from_args(args) -> dict:
     return run_season(args.tracks, args.weights, args.out, ds=args.ds, model=args.aero, scheduler=args.scheduler,
-                      workers=args.workers, serial=args.serial, max_evals=args.max_evals,
+                      workers=args.workers, serial=args.serial, placement=args.placement, max_evals=args.max_evals,
                       single=not args.no_single, single_max_solves=args.max_evals)
 
 

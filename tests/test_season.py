@@ -28,9 +28,9 @@ def serial():
     return r, rows
 
 
-@pytest.fixture(scope="module")
-def processes():
-    with Season(TRACKS, WEIGHTS, ds=KW["ds"], backend="processes", n_workers=2, progress=False) as s:
+def _processes(placement):
+    with Season(TRACKS, WEIGHTS, ds=KW["ds"], backend="processes", n_workers=2, placement=placement,
+                progress=False) as s:
         info = s.worker_info
         r = s.optimise(max_evals=KW["max_evals"])
     return r, info
@@ -75,6 +75,8 @@ def test_tracks_are_parsed_and_a_bad_name_is_named():
         Season(TRACKS, [1, 2, 3], progress=False)
     with pytest.raises(SeasonError, match="unknown back end"):
         Season(TRACKS, backend="threads", progress=False)
+    with pytest.raises(SeasonError, match="unknown placement"):
+        Season(TRACKS, backend="serial", placement="random", progress=False)
 
 
 def test_study_cli_reports_bad_input_on_one_line(capsys):
@@ -162,12 +164,13 @@ def test_serial_season_descends_and_records_history(serial):
     assert d["tracks"] == TRACKS and len(d["lap"]) == r.n_evals and len(d["track_gradients"][0]) == 2
 
 
-def test_serial_and_local_processes_give_identical_results(serial, processes):
-    r_p, info = processes
+@pytest.mark.parametrize("placement", ["dynamic", "pinned"])
+def test_serial_and_local_processes_give_identical_results(serial, placement):
+    r_p, info = _processes(placement)
     _same(serial[0], r_p, 0.0)  # bit for bit: same solves, same order, single-threaded BLAS in both
-    assert len({i["pid"] for i in info}) == 2
+    assert len({p for row in r_p.history.track_pid for p in row}) == 2  # both workers solved
     assert all(i["threads"]["OMP_NUM_THREADS"] == "1" for i in info)
-    assert r_p.backend["backend"] == "processes"
+    assert r_p.backend["backend"] == "processes" and r_p.backend["placement"] == placement
 
 
 def test_serial_and_dask_local_cluster_give_the_same_answer(serial):
