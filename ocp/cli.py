@@ -149,6 +149,13 @@ def cmd_wedge(args) -> None:
     _emit(args, s, table)
 
 
+# -- season ---------------------------------------------------------------
+def cmd_season(args) -> None:
+    from studies.season import run_from_args, table
+
+    _emit(args, run_from_args(args), table)
+
+
 # -- export-c -------------------------------------------------------------
 def cmd_export_c(args) -> None:
     from .export_c import export_c, export_summary, export_text
@@ -197,6 +204,11 @@ def build_parser() -> argparse.ArgumentParser:
     so.add_argument("--fallback", action="store_true",
                     help="with --compiled: if the C compiler is missing or fails, solve uncompiled")
     so.set_defaults(func=cmd_solve)
+    from studies.season import add_arguments as season_arguments
+
+    se = season_arguments(sub.add_parser("season", help="one wing for several tracks (weighted lap times)"))
+    common(se)
+    se.set_defaults(func=cmd_season)
     ex = sub.add_parser("export-c", help="write the aero models, dynamics and lap NLP as self-contained C")
     ex.add_argument("--out", required=True, metavar="DIR")
     ex.add_argument("--track", default="synthetic-3100", metavar="T")

@@ -95,3 +95,8 @@ def test_export_c_command(tmp_path, capsys):
 def test_fallback_needs_compiled(capsys):
     rc, _, err = run(capsys, "solve", "--track", "synthetic-3100", "--fallback")
     assert rc != 0 and "--fallback only applies with --compiled" in err
+
+
+def test_season_command_rejects_a_bad_track(capsys):
+    rc, _, err = run(capsys, "season", "--tracks", "synthetic-3100,nope", "--serial", "--no-single")
+    assert rc != 0 and err.count("\n") == 1 and "'nope'" in err
