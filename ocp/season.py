@@ -16,28 +16,41 @@ same step, :func:`ocp.optimise._box_newton_step`, and the same constants) in a
 generic form, :func:`trust_region_newton`, that takes any
 ``evaluate(z) -> (value, grad_z, hess_z, token)``.
 
-Per-track solves run in parallel.  Each track has a :class:`TrackEvaluator`
-that lives for the whole run on one process, so its OCP is built once, and
-keeps the accepted iterate's primal-dual solution: every trial is
-warm-started from the *accepted* iterate, never from the last (possibly
-rejected, far-away) trial, because the lap NLP is non-convex and a warm start
-from a far trial can end in another local minimum.  Back ends:
+Per-track solves run in parallel.  Every trial is warm-started from the
+*accepted* iterate's primal-dual solution, never from the last (possibly
+rejected, far-away) trial: the lap NLP is non-convex and a warm start from a
+far trial can end in another local minimum.  A :class:`TrackEvaluator` holds
+a track's OCP on a process and lives for the whole run (the OCP is built once
+per process).  Two placements:
+
+* ``"pinned"``: each track stays on one worker (longest-processing-time first
+  on the node count); its accepted solution stays there too and only
+  designs, laps, gradients and Hessians travel;
+* ``"dynamic"``: one queue, longest track first (by its previous solve time),
+  each to the first free worker; the accepted solutions (a few hundred kB per
+  track at ds = 2 m) are kept here and travel with the calls, and a worker
+  builds a track's OCP the first time it gets it.  This balances better when
+  one track's solve time jumps (measured: see benchmarks/bench_season.py).
+
+Back ends:
 
 * ``"serial"``: the evaluators in this process, one track after the other;
-* ``"processes"`` (default): local worker processes (``spawn``), one
-  single-process :class:`~concurrent.futures.ProcessPoolExecutor` per worker,
-  each track pinned to one worker;
-* ``"dask"``: a dask.distributed cluster (``scheduler=`` address or a
-  ``Client``), each track pinned to one worker by ``workers=[addr]``, the
-  evaluators in a module-level registry of the worker process.
+* ``"processes"`` (default; dynamic by default): local worker processes
+  (``spawn``), :class:`~concurrent.futures.ProcessPoolExecutor` (pinned: one
+  single-process executor per worker);
+* ``"dask"`` (pinned by default): a dask.distributed cluster (``scheduler=``
+  address or a ``Client``); pinned tasks go to ``workers=[addr]`` with
+  ``pure=False``, the evaluators live in a module-level registry of the
+  worker process.
 
-Tracks are spread over the workers by size (longest-processing-time first on
-the node count).  Every track sees the same sequence of solves, with the same
-starting points, whichever back end runs it, so the back ends give the same
-numbers (the tests check serial against both parallel back ends).  Worker
-processes started here have single-threaded numerics (``OMP_NUM_THREADS=1``
-and friends, :data:`THREAD_ENV`); dask's nanny sets the same variables for its
-workers by default.
+A solve depends only on the design and its starting point (checked: a fresh
+OCP and a much-used one give the same bits), and every evaluation runs with
+single-threaded BLAS (:func:`blas_threads`), so all back ends and placements
+take the same solves in the same order and give the same numbers (the tests
+check serial against local processes, both placements, and a dask
+LocalCluster).  Worker processes started here have single-threaded numerics
+(``OMP_NUM_THREADS=1`` and friends, :data:`THREAD_ENV`); dask's nanny sets the
+same variables for its workers by default.
 """
 from __future__ import annotations
 
@@ -176,10 +189,12 @@ class TrackJob:
 class TrackEvaluator:
     """One track's OCP on one process, with the accepted iterate's warm start.
 
-    ``evaluate(theta, tag, accept=...)`` first makes trial ``accept`` the
-    accepted iterate (if given), then solves at ``theta`` warm-started from the
-    accepted iterate's solution (cold when there is none, or when the warm
-    start fails), and keeps the new solution as trial ``tag``.
+    Pinned placement: ``evaluate(theta, tag, accept=...)`` first makes trial
+    ``accept`` the accepted iterate (if given), then solves at ``theta``
+    warm-started from the accepted iterate's solution (cold when there is
+    none, or when the warm start fails), and keeps the new solution as trial
+    ``tag``.  Dynamic placement: ``evaluate_from(theta, tag, warm)`` starts from
+    the solution it is given and returns the new one.
     """
 
     def __init__(self, job: TrackJob):
@@ -598,7 +613,7 @@ def _projected(z, g):
 
 def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = None, max_evals: int = 25,
                         gtol: float = 1e-4, radius: float = 0.5, min_gain: float = 1e-5,
-                        on_eval: Callable | None = None) -> NewtonResult:
+                        xtol: float = 1e-4, on_eval: Callable | None = None) -> NewtonResult:
     """Projected trust-region Newton on [0, 1]^n: the loop of :func:`~ocp.optimise.lap_optimal_newton`
     for any objective.
 
@@ -610,7 +625,15 @@ def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = Non
     accept/reject decision with a dict ``z, value, grad, token, accepted, rho,
     radius, pgrad_max, n_evals``.  Stops like ``lap_optimal_newton``: projected
     gradient (max norm) below ``gtol``, a step below 1e-10, a full Newton step
-    predicting less than ``min_gain``, or ``max_evals`` evaluations.
+    predicting less than ``min_gain``, or ``max_evals`` evaluations; and also
+    (not in ``lap_optimal_newton``) when rejections have shrunk the trust
+    radius below ``xtol``: the quadratic model then no longer predicts the
+    solver's values even over tiny steps (measured on a 4-track season: 13 of
+    25 evaluations spent at radius < 1e-3 for 0.1 ms of weighted lap), which
+    is convergence to the solver's accuracy.  A model that predicts no
+    decrease never accepts a step (``lap_optimal_newton`` would accept a
+    predicted-increase step whose value went up; it never happens there
+    because ``_box_newton_step`` returns a descent step).
     """
     z = np.asarray(z0, float).copy()
     n_evals = 0
@@ -638,6 +661,9 @@ def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = Non
         pg = _projected(z, g)
         if np.abs(pg).max() < gtol:
             message = f"projected gradient below {gtol:g} per design range"
+            break
+        if radius < xtol:
+            message = f"trust radius below {xtol:g} of the design range (converged to the solver's accuracy)"
             break
         step = _box_newton_step(z, g, H, pg != 0.0, radius)
         z_new = np.clip(z + step, 0.0, 1.0)
@@ -749,6 +775,8 @@ class Season:
         if not (isinstance(ds, (int, float)) and math.isfinite(ds) and ds > 0):
             raise SeasonError(f"--ds must be a positive grid step in metres, got {ds!r}")
         self.ds = float(ds)
+        if n_workers is not None and (not isinstance(n_workers, int) or n_workers < 1):
+            raise SeasonError(f"--workers must be a whole number >= 1, got {n_workers!r}")
         self.model = get_model(model)
         self.space = self.model.space
         self.progress = progress
@@ -834,7 +862,7 @@ class Season:
         return lap, g, H
 
     def optimise(self, theta0=None, *, max_evals: int = 25, gtol: float = 1e-4, radius: float = 0.5,
-                 min_gain_s: float = 1e-5, on_eval: Callable | None = None) -> SeasonResult:
+                 min_gain_s: float = 1e-5, xtol: float = 1e-4, on_eval: Callable | None = None) -> SeasonResult:
         """Minimise the weighted mean lap time (projected trust-region Newton, :func:`trust_region_newton`).
 
         The first evaluation is a cold start on every track; each trial then starts from the
@@ -843,6 +871,8 @@ class Season:
         """
         sp = self.space
         D = sp.high - sp.low
+        if not isinstance(max_evals, int) or max_evals < 1:
+            raise SeasonError(f"--max-evals must be a whole number >= 1, got {max_evals!r}")
         theta0 = sp.baseline if theta0 is None else sp.validate(theta0)
         hist = SeasonHistory(tracks=list(self.names), weights=self.weights.tolist())
         t0 = time.perf_counter()
@@ -901,7 +931,7 @@ class Season:
                 on_eval(hist)
 
         nr = trust_region_newton(evaluate, sp.normalise(theta0), accept=accept, max_evals=max_evals, gtol=gtol,
-                                 radius=radius, min_gain=min_gain_s, on_eval=record)
+                                 radius=radius, min_gain=min_gain_s, xtol=xtol, on_eval=record)
         self._flush_accept()  # the workers' accepted iterate is now the season optimum
         theta, evals, lap, g = store[nr.token]
         self._log(f"  season optimum: weighted lap {lap:.5f} s after {nr.n_evals} evaluations ({nr.message})")

@@ -102,7 +102,7 @@ def run_season(tracks, weights=None, out_dir: str | Path | None = "season-out", 
         "theta_opt": sp.to_dict(res.theta), "wing_opt": model.summary(res.theta),
         "laps": {n: float(v) for n, v in zip(names, season_laps)},
         "per_track": per_track,
-        "findings": findings(names, w, res.lap, season_laps, singles, cross) if single else [],
+        "findings": findings(names, w, res.lap, season_laps, singles, cross, baseline_laps) if single else [],
         "n_solves": n_solves, "n_evals": res.n_evals, "message": res.message,
         "ds": ds, "aero_model": model.name, "backend": backend_info,
         "wall_season_s": res.wall_s, "worker_start_s": start_s, "wall_time_total_s": time.perf_counter() - t_start,
@@ -120,9 +120,10 @@ def run_season(tracks, weights=None, out_dir: str | Path | None = "season-out", 
     return summary
 
 
-def findings(names, w, lap_season, season_laps, singles, cross) -> list[str]:
+def findings(names, w, lap_season, season_laps, singles, cross, baseline_laps) -> list[str]:
     """Plain statements of what the run measured (signs and sizes as found)."""
-    out = []
+    out = [f"season wing: weighted lap {lap_season:.3f} s, {lap_season - baseline_laps @ w:+.3f} s against the "
+           f"baseline wing"]
     for i, n in enumerate(names):
         d = season_laps[i] - singles[i]["lap"]
         out.append(f"{n}: the season wing is {d:+.3f} s per lap against this track's own optimum "
@@ -131,6 +132,11 @@ def findings(names, w, lap_season, season_laps, singles, cross) -> list[str]:
         c = cross[i] @ w - lap_season
         out.append(f"{n}'s own wing over the season: weighted lap {cross[i] @ w:.3f} s, {c:+.3f} s against "
                    f"the season wing")
+    slower = [f"{n} ({season_laps[i] - baseline_laps[i]:+.3f} s)" for i, n in enumerate(names)
+              if season_laps[i] > baseline_laps[i]]
+    if slower:
+        out.append("the season wing is slower than the baseline wing on " + ", ".join(slower)
+                   + ": the compromise gives these tracks up for the others")
     worst = [n for i, n in enumerate(names) if season_laps[i] < singles[i]["lap"] - 1e-4]
     if worst:
         out.append("on " + ", ".join(worst) + " the season wing beats the single-track run: that run stopped "

@@ -209,3 +209,24 @@ def test_study_summary_and_files(tmp_path):
     assert len(json.loads((tmp_path / "history.json").read_text())["lap"]) == s["n_evals"]
     assert (tmp_path / "season.png").stat().st_size > 10_000
     assert "season wing" in table(s)
+
+
+def test_cli_wiring_runs_a_one_evaluation_season(tmp_path):
+    """The parser options and runner that ``winglap season`` uses (ocp.cli adds them as given in
+    studies.season.add_arguments), on one serial evaluation; JSON-serialisable summary."""
+    import argparse
+
+    from ocp.cli import _json_default
+    from studies.season import add_arguments, run_from_args, table
+
+    ap = add_arguments(argparse.ArgumentParser())
+    args = ap.parse_args(["--tracks", "synthetic-3100,synthetic-power", "--weights", "3,1", "--ds", "12",
+                          "--serial", "--max-evals", "1", "--no-single", "--out", str(tmp_path)])
+    s = run_from_args(args)
+    d = json.loads(json.dumps(s, default=_json_default))
+    assert d["weights"] == [0.75, 0.25] and d["n_evals"] == 1 and d["backend"]["backend"] == "serial"
+    assert d["lap_weighted"] == pytest.approx(0.75 * d["laps"]["synthetic-3100"] + 0.25 * d["laps"]["synthetic-power"])
+    assert "season of 2 tracks" in table(s)
+    with pytest.raises(SeasonError, match="max-evals"):
+        run_from_args(ap.parse_args(["--tracks", "synthetic-3100", "--serial", "--max-evals", "0",
+                                     "--out", str(tmp_path)]))
