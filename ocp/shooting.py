@@ -145,17 +145,20 @@ def _periodic_smooth(x: np.ndarray, h: float, sigma_m: float) -> np.ndarray:
 
 
 def reference_line(track, reference="centre", *, grid_ds: float = 2.0, smooth_m: float = 4.0,
-                   edge_margin: float = 1.0, car: CarParams | None = None) -> ReferenceLine:
+                   edge_margin: float = 1.0, car: CarParams | None = None,
+                   grid_size: int | None = None) -> ReferenceLine:
     """Tabulate the driver's reference line.
 
     ``reference``: ``"centre"``; a :class:`~ocp.results.LapResult` (its racing
     line ``traces['n']``); or a pair ``(s, n)`` of arrays (lateral offset of the
     line along the track's s, periodic).  The racing line is smoothed with a
     Gaussian of ``smooth_m`` metres before its curvature is taken, after being
-    pulled ``edge_margin`` metres inside the car's usable width.
+    pulled ``edge_margin`` metres inside the car's usable width.  The grid has
+    ``grid_size`` nodes (default: spacing about ``grid_ds``, rounded up to a
+    multiple of 512 nodes so that tracks of similar length share compiled code).
     """
     L = float(track.length)
-    M = _grid_size(L, grid_ds)
+    M = _grid_size(L, grid_ds) if grid_size is None else int(grid_size)
     h = L / M
     s = np.arange(M) * h
     kc = np.asarray(track.kappa_at(s), float)
@@ -439,7 +442,14 @@ def _functions(car, wing_fn, wing_key, drv, itg, M, nsteps):
         def lap(theta, table, L, s0):
             return run(theta, table, L, s0)["lap_time"]
 
-        vag = jax.value_and_grad(lap)
+        def lap_aux(theta, table, L, s0):
+            out = run(theta, table, L, s0)
+            v = jnp.sqrt(out["traces"]["vx"] ** 2 + out["traces"]["vy"] ** 2)
+            in_lap = out["traces"]["t"] <= out["lap_time"] + itg.dt
+            aux = {"min_margin": out["min_margin"], "v_max": jnp.max(jnp.where(in_lap, v, 0.0))}
+            return out["lap_time"], aux
+
+        vag = jax.value_and_grad(lap_aux, has_aux=True)
         f = {
             "run": jax.jit(run),
             "lap": jax.jit(lap),
@@ -479,12 +489,15 @@ class ShootingLap:
     pure JAX function ``theta -> T`` for use in user code (``jax.grad`` etc.).
     ``wing_fn`` replaces the aero model's wing by any JAX-callable
     ``theta -> [CLA, CDA, x_CoP]`` (e.g. :func:`ocp.shooting_bridge.external_wing`).
+    ``grid_size`` (line table nodes) and ``n_steps`` (scan length) default to
+    buckets derived from the track; give them to share one compiled function
+    between tracks.
     """
 
     def __init__(self, track, reference="centre", *, model: str | AeroModel = DEFAULT_LAP_MODEL,
                  car: CarParams | None = None, driver: Driver | None = None,
                  integrator: Integrator | None = None, wing_fn: Callable | None = None,
-                 edge_margin: float = 1.0):
+                 edge_margin: float = 1.0, grid_size: int | None = None, n_steps: int | None = None):
         if isinstance(track, str):
             from tracks import load_track
 
@@ -496,7 +509,7 @@ class ShootingLap:
         self.driver = driver or Driver()
         self.integrator = itg = integrator or Integrator()
         self.line = reference_line(track, reference, grid_ds=itg.grid_ds, edge_margin=edge_margin,
-                                   car=self.car)
+                                   car=self.car, grid_size=grid_size)
         if wing_fn is None:
             mdl = self.model
 
@@ -517,7 +530,7 @@ class ShootingLap:
         self.qss_lap_time = q.lap_time
         self.line.s_start = float(self.line.s[int(np.argmin(q.v_cap))])
         self._wing_key = wing_key
-        self._set_steps(q.lap_time * itg.steps_margin)
+        self._set_steps(q.lap_time * itg.steps_margin if n_steps is None else n_steps * itg.dt)
         self._args = (jnp.asarray(self.line.table), jnp.float64(self.line.length),
                       jnp.float64(self.line.s_start))
 
@@ -548,9 +561,15 @@ class ShootingLap:
 
     # -- jitted evaluations ------------------------------------------------------------
     def _call(self, name, theta):
+        def lap_of(out):
+            if isinstance(out, dict):
+                return out["lap_time"]
+            if name.endswith("vag"):
+                return out[0][0]
+            return out
+
         out = self._f[name](theta, *self._args)
-        first = out["lap_time"] if isinstance(out, dict) else (out[0] if isinstance(out, tuple) else out)
-        if self._retry(first):
+        if self._retry(lap_of(out)):
             out = self._f[name](theta, *self._args)
         return out
 
@@ -560,15 +579,20 @@ class ShootingLap:
 
     def value_and_grad(self, theta=None) -> tuple[float, np.ndarray]:
         """Lap time [s] and ``jax.grad`` of it [s per design unit] (reverse mode)."""
-        T, g = self._call("vag", self._theta(theta))
-        return float(T), np.asarray(g)
+        T, g, _ = self.value_grad_aux(theta)
+        return T, g
+
+    def value_grad_aux(self, theta=None) -> tuple[float, np.ndarray, dict]:
+        """As :meth:`value_and_grad`, plus ``{"min_margin", "v_max"}`` of the same lap."""
+        (T, aux), g = self._call("vag", self._theta(theta))
+        return float(T), np.asarray(g), {k: float(v) for k, v in aux.items()}
 
     def batch_lap_time(self, thetas) -> np.ndarray:
         return np.asarray(self._call("batch_lap", jnp.asarray(thetas, dtype=jnp.float64)))
 
     def batch_value_and_grad(self, thetas) -> tuple[np.ndarray, np.ndarray]:
         """``jax.vmap`` of value_and_grad over a batch (B, n_design) of designs."""
-        T, g = self._call("batch_vag", jnp.asarray(thetas, dtype=jnp.float64))
+        (T, _), g = self._call("batch_vag", jnp.asarray(thetas, dtype=jnp.float64))
         return np.asarray(T), np.asarray(g)
 
     def simulate(self, theta=None) -> ShootResult:
@@ -589,3 +613,55 @@ class ShootingLap:
             design=np.asarray(theta), car_aero={"CLA": a[0], "CDA": a[1], "beta_f": a[2]},
             traces=tr, v_target=np.asarray(out["v_target"]), s_grid=self.line.s,
             s_start=self.line.s_start)
+
+
+# --------------------------------------------------------------------------- CLI entry point
+def shoot_summary(track_spec, design=None, *, reference="centre", model: str | AeroModel = DEFAULT_LAP_MODEL,
+                  car: CarParams | None = None, driver: Driver | None = None,
+                  integrator: Integrator | None = None, **kw) -> dict:
+    """What ``winglap shoot --track T [--design D] [--json]`` prints (SPEC section 10).
+
+    ``track_spec``: a bundled name, a CSV path or a :class:`tracks.Track`;
+    ``design``: ``None``/``"baseline"``, ``name=value`` overrides (str or list)
+    or a JSON file (:meth:`aero.design.DesignSpace.parse`), or a design vector.
+    Returns ``{"lap_time_s", "dT_dtheta": {name: s per unit}, "compile_s", "run_s"}``
+    and extras.  ``compile_s`` is the first call of lap time + gradient (trace,
+    compile, one run) minus ``run_s``, the wall time of a second call.
+    """
+    if isinstance(track_spec, str):
+        from tracks import load_track
+
+        track = load_track(track_spec)
+    else:
+        track = track_spec
+    mdl = get_model(model)
+    if design is None or isinstance(design, (str, list, tuple)) and not (
+            isinstance(design, (list, tuple)) and design and not isinstance(design[0], str)):
+        theta = mdl.space.parse(design)
+    else:
+        theta = mdl.space.validate(design)
+    sim = ShootingLap(track, reference, model=mdl, car=car, driver=driver, integrator=integrator, **kw)
+    th = jnp.asarray(theta)
+    t0 = time.perf_counter()
+    sim.value_grad_aux(th)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    T, g, aux = sim.value_grad_aux(th)
+    run = time.perf_counter() - t0
+    return {
+        "lap_time_s": T,
+        "dT_dtheta": {n: float(x) for n, x in zip(mdl.space.names, g)},
+        "compile_s": max(first - run, 0.0),
+        "run_s": run,
+        "on_track": bool(math.isfinite(T) and aux["min_margin"] >= 0.0),
+        "min_margin_m": aux["min_margin"],
+        "v_max_kmh": aux["v_max"] * 3.6,
+        "qss_lap_time_s": sim.qss_lap_time,
+        "track": track.name,
+        "reference": sim.line.name,
+        "aero_model": mdl.name,
+        "design": {n: float(x) for n, x in zip(mdl.space.names, theta)},
+        "dt_s": sim.integrator.dt,
+        "n_steps": sim.n_steps,
+        "method": "forward shooting (JAX), Heun step, gradient by jax.grad (reverse mode)",
+    }

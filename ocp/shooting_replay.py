@@ -39,6 +39,7 @@ class ReplayResult:
     max_v_drift: float  # max |v_replay - v_ocp| [m/s]
     max_bound_excess_m: float  # largest excursion beyond the OCP's track bounds (car body at the edge) [m]
     centre_on_track: bool  # the car's centre stayed between the track edges
+    s_drift_1m: float | None  # arc length where |n - n_ocp| first exceeds 1 m (None: never)
     substeps: int
     feedback: tuple | None  # None: open loop
     max_steer_correction: float  # [rad] largest feedback steer added to the OCP's
@@ -93,6 +94,7 @@ def replay_ocp(result, track, *, car: CarParams | None = None, model=None, subst
         max_v_drift=float(np.max(np.abs(v_rep - tr["v"]))),
         max_bound_excess_m=float(np.max(excess)),
         centre_on_track=bool(np.all((n_rep <= wl) & (n_rep >= -wr))),
+        s_drift_1m=_first(s_nodes, ~(np.abs(n_rep - tr["n"]) <= 1.0)),
         substeps=substeps, feedback=feedback,
         max_steer_correction=float(np.nanmax(np.abs(d_corr))),
         rms_steer_correction=float(np.sqrt(np.nanmean(d_corr**2))),
@@ -101,6 +103,10 @@ def replay_ocp(result, track, *, car: CarParams | None = None, model=None, subst
         traces=traces)
 
 _CACHE: dict = {}
+
+
+def _first(s, mask):
+    return float(s[np.argmax(mask)]) if np.any(mask) else None
 
 # the light feedback of replay_ocp(..., feedback=LIGHT_FEEDBACK): (k_n [rad/m], k_xi [rad/rad],
 # k_r [rad s/rad], k_vy [rad s/m], k_v [1/s]).  The side-slip term is what matters: the OCP drives

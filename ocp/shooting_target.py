@@ -33,7 +33,7 @@ jax.config.update("jax_enable_x64", True)
 
 V_TOP = 150.0  # [m/s] ceiling of the target (never reached: the physics limits top speed)
 REM_EPS = 1.0e3**2  # [N^2] smoothing of the remaining-grip sqrt
-V_SMOOTH = 0.5  # [m/s] smoothing of min(cornering speed, braking envelope)
+V_SMOOTH = 0.3  # [m/s] smoothing of min(cornering speed, braking envelope)
 
 
 def axle_grip(car: CarParams, v, CLA, beta_f):
@@ -64,7 +64,7 @@ def cornering_speed(car: CarParams, kappa, CLA, beta_f, margin=1.0):
     l = car.wheelbase
     uf = _axle_speed_sq(car, kabs, W * car.b / l, beta_f * q, car.b / l, margin)
     ur = _axle_speed_sq(car, kabs, W * car.a / l, (1.0 - beta_f) * q, car.a / l, margin)
-    u = uf - xp.smooth_max0(uf - ur, 1.0)  # smooth min of the two axles [m^2/s^2]
+    u = uf - xp.smooth_max0(uf - ur, 0.1)  # smooth min of the two axles [m^2/s^2]
     return jnp.sqrt(u)
 
 
@@ -88,8 +88,9 @@ def target_speed(car: CarParams, kappa_line, dsig, CLA, CDA, beta_f, margin=0.95
 
     ``kappa_line`` (M,) curvature of the line at its nodes, ``dsig`` (M,) the
     line's arc length from node i to node i+1.  Differentiable in the aero.
-    The minimum is smoothed over ``smooth_v`` [m/s] (``v_cap - smooth_max0(v_cap - v_brake)``,
-    at most ``smooth_v / 2`` below the hard minimum): with a hard minimum the node
+    The minimum is smoothed over ``smooth_v`` [m/s] (``v_cap - smooth_max0(v_cap - v_brake)``;
+    along a constant-radius arc this settles about ``smooth_v`` below the cornering
+    limit, a little extra margin): with a hard minimum the node
     where the braking curve meets the cornering limit jumps from node to node as
     the design changes, and the lap time inherits a saw-tooth derivative.
     """
