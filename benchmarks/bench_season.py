@@ -53,6 +53,29 @@ def critical_path(r, key: str = "track_cpu_s") -> tuple[float, float]:
     return total, crit
 
 
+def _spin(n: int) -> float:
+    t0, x = time.perf_counter(), 0
+    for i in range(n):
+        x += i * i
+    return time.perf_counter() - t0
+
+
+def machine_parallel_ratio(workers: int, n: int = 8_000_000) -> float:
+    """Wall of ``workers`` equal CPU-bound jobs on ``workers`` processes / the same jobs one after the
+    other: 1/workers on an idle machine, more when other programs share the cores.  This is the best
+    wall ratio any parallel season could show at the moment (same spawn start as the season pool)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
+        list(ex.map(_spin, [1000] * workers))  # start the processes first
+        t_one = sum(_spin(n) for _ in range(workers))
+        t0 = time.perf_counter()
+        list(ex.map(_spin, [n] * workers))
+        t_par = time.perf_counter() - t0
+    return t_par / t_one
+
+
 def cpu_pressure() -> str:
     try:
         return open("/proc/pressure/cpu").readline().split()[1]  # some avg10=...
@@ -75,6 +98,9 @@ def main(argv=None) -> int:
     print(f"season of {len(tracks)} tracks ({', '.join(tracks)}), ds {a.ds} m, {a.max_evals} evaluations; "
           f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}, CPU pressure {cpu_pressure()} at start")
 
+    m0 = machine_parallel_ratio(a.workers)
+    print(f"  machine check: {a.workers} equal CPU-bound jobs on {a.workers} processes take {m0:.2f}x the serial "
+          f"wall (1/{a.workers} = {1 / a.workers:.2f} on an idle machine)")
     order = ["processes", "serial"] if a.parallel_first else ["serial", "processes"]
     runs = {}
     for b in order:
@@ -85,6 +111,8 @@ def main(argv=None) -> int:
               f"{r.n_solves} OCP solves ({r.message}); load average {os.getloadavg()[0]:.2f}, "
               f"CPU pressure {cpu_pressure()}")
     (ws, rs), (wp, rp) = runs["serial"], runs["processes"]
+    m1 = machine_parallel_ratio(a.workers)
+    print(f"  machine check after: {m1:.2f}x")
     ratio = wp / ws
     print(f"parallel / serial wall = {wp:.1f} / {ws:.1f} = {ratio:.3f}  (target <= {TARGET}: "
           f"{'PASS' if ratio <= TARGET else 'FAIL'})")
