@@ -149,6 +149,18 @@ def cmd_wedge(args) -> None:
     _emit(args, s, table)
 
 
+# -- shoot ----------------------------------------------------------------
+def cmd_shoot(args) -> None:
+    from .shooting import shoot_summary
+
+    log(f"winglap shoot: {args.track}, JAX forward shooting (first call traces and compiles)")
+    d = shoot_summary(args.track, args.design, reference=args.reference, model=args.aero)
+    _emit(args, d, lambda d: "\n".join(
+        [f"shooting lap time {d['lap_time_s']:.3f} s (compile {d['compile_s']:.1f} s, run {d['run_s']:.2f} s)",
+         "jax.grad of the shooting lap time:"]
+        + [f"  {k:28s} {v:+.6f} s/unit" for k, v in d["dT_dtheta"].items()]))
+
+
 # -- season ---------------------------------------------------------------
 def cmd_season(args) -> None:
     from studies.season import run_from_args, table
@@ -204,6 +216,13 @@ def build_parser() -> argparse.ArgumentParser:
     so.add_argument("--fallback", action="store_true",
                     help="with --compiled: if the C compiler is missing or fails, solve uncompiled")
     so.set_defaults(func=cmd_solve)
+    sh = sub.add_parser("shoot", help="JAX forward-shooting lap time and its jax.grad")
+    sh.add_argument("--track", required=True, metavar="T")
+    sh.add_argument("--design", nargs="+", default=None, metavar="D")
+    sh.add_argument("--aero", default=DEFAULT_LAP_MODEL)
+    sh.add_argument("--reference", default="centre", help="reference line of the driver (default centre)")
+    common(sh)
+    sh.set_defaults(func=cmd_shoot)
     from studies.season import add_arguments as season_arguments
 
     se = season_arguments(sub.add_parser("season", help="one wing for several tracks (weighted lap times)"))

@@ -100,3 +100,10 @@ def test_fallback_needs_compiled(capsys):
 def test_season_command_rejects_a_bad_track(capsys):
     rc, _, err = run(capsys, "season", "--tracks", "synthetic-3100,nope", "--serial", "--no-single")
     assert rc != 0 and err.count("\n") == 1 and "'nope'" in err
+
+
+@pytest.mark.slow
+def test_shoot_json_contract(capsys):
+    rc, out, _ = run(capsys, "shoot", "--track", "synthetic-3100", "--json")
+    d = json.loads(out)
+    assert rc == 0 and {"lap_time_s", "dT_dtheta", "compile_s", "run_s"} <= set(d) and len(d["dT_dtheta"]) == 15
