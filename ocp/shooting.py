@@ -5,23 +5,27 @@ and :func:`ocp.vehicle.curvilinear_rates`, called on JAX arrays through
 :mod:`aero.xp`, never copied).  Around it:
 
 * **States** in the curvilinear frame of the track's centre line,
-  ``(s, n, xi, vx, vy, r)``, integrated *in time* with classical RK4 at a
-  fixed step ``dt`` inside one ``jax.lax.scan`` over a fixed number of steps
-  (the lap plus a margin).  ``s`` is not wrapped: the lap starts at arc length
-  ``s0`` and ends where ``s`` crosses ``s0 + L``; the lap time is read there by
-  linear interpolation between the two steps that straddle the crossing (a
-  continuous function of the design).  ``s0`` is the apex of the slowest
-  corner of the reference line, where the car's speed is pinned by the
-  cornering limit: a lap timed from there is a flying lap (the timing line
-  position does not change the time of a periodic lap).
-* **Controls** are computed once per step and held over it (a 1/dt Hz
-  digital driver): steering by linearised pure pursuit of the reference line
-  (centre line or a racing line, e.g. the OCP's) with a look-ahead distance
-  growing with speed, path-curvature feed-forward and yaw-rate feedback;
-  throttle/brake by a feed-forward + proportional law on the target speed
-  (:mod:`ocp.shooting_target`, the quasi-steady limit speed on the line,
-  computed in JAX from the *design's* aero, with a friction margin), with a
-  short speed preview.
+  ``(s, n, xi, vx, vy, r)``, integrated *in time* at a fixed step ``dt``
+  (default 0.02 s, Heun's explicit trapezoidal rule; RK4 selectable) inside one
+  ``jax.lax.scan`` over a fixed number of steps (the lap plus a margin).  ``s``
+  is not wrapped: the lap starts at arc length ``s0`` and ends where ``s``
+  crosses ``s0 + L``; the lap time is read there by linear interpolation
+  between the two steps that straddle the crossing (a continuous function of
+  the design).  ``s0`` is the apex of the slowest corner of the reference
+  line, where the car's speed is pinned by the cornering limit, and the car
+  starts there in steady cornering (side slip and steer solved by Newton): a
+  flying lap (the position of the timing line does not change the time of a
+  periodic lap).
+* **Driver**, a digital one: its commands are computed once per step and held
+  over the step.  Steering: linearised pure pursuit of the reference line
+  (the centre line, or a racing line such as the OCP's) with a look-ahead
+  distance growing with speed, path-curvature feed-forward, yaw-rate feedback
+  and slide control (counter-steer when the rear slip angle passes
+  ``slip_limit_rear``, less steer when the front passes ``slip_limit_front``).
+  Throttle/brake: feed-forward of the target's deceleration + a proportional
+  law on the target speed (:mod:`ocp.shooting_target`: the quasi-steady limit
+  speed on the line computed in JAX from the *design's* aero with a friction
+  margin), minus a little speed when the car is about to run wide.
 * **Limits**: the longitudinal command is saturated (smoothly) by the engine
   in the current gear, the traction cap, the brake force limit and by what
   each axle's friction ellipse leaves after its lateral force (traction
@@ -37,7 +41,8 @@ and :func:`ocp.vehicle.curvilinear_rates`, called on JAX arrays through
 
 Everything is smooth (``smooth_max0``-based clips and minima) except the gear
 index, which is a discrete state; with a flat power band the drive force is
-continuous across a shift, so ``jax.grad`` of the lap time is meaningful.
+continuous across a shift, so ``jax.grad`` of the lap time is meaningful (it
+agrees with central differences of the simulator, see the tests).
 
 The design ``theta`` is always a traced array; car parameters are Python
 constants; track arrays are traced arguments, so tracks that share the grid
@@ -47,7 +52,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Callable
 
 import jax
@@ -259,10 +264,26 @@ def _build(car: CarParams, wing_fn: Callable, drv: Driver, itg: Integrator, M: i
         # columns used inside the loop, sliced once here (a slice inside the scan body is a copy per step)
         k_line_col = table[:, C["kappa_line"]]
         k_c_col = table[:, C["kappa_c"]]
-        v_t = target_speed(car, k_line_col, table[:, C["dsig"]], CLA, CDA, beta,
-                           drv.friction_margin)
-        dv_ds = (jnp.roll(v_t, -1) - jnp.roll(v_t, 1)) / (2.0 * h)
-        spd = jnp.stack([v_t, dv_ds], axis=1)
+        # The target speed table depends on the design only through a3 = (CLA, CDA, beta_f).
+        # The loop reads it as v0(s) + J(s) . (a3 - a3_stopped), with v0 and J = dv/da3 (forward
+        # mode, 3 tangents) held constant: the same values and the same first derivatives as
+        # reading the table itself, but the reverse pass then accumulates a 3-vector per step
+        # instead of a cotangent the size of the table.
+        a3 = jnp.stack([CLA, CDA, beta])
+
+        def target(a):
+            v = target_speed(car, k_line_col, table[:, C["dsig"]], a[0], a[1], a[2], drv.friction_margin)
+            return v, v
+
+        J, v_t = jax.jacfwd(target, has_aux=True)(a3)  # (M, 3), (M,)
+        tgt_tab = jnp.concatenate([v_t[:, None], J], axis=1)
+        tgt_tab = jnp.concatenate([tgt_tab, (jnp.roll(tgt_tab, -1, 0) - jnp.roll(tgt_tab, 1, 0)) / (2.0 * h)], 1)
+        spd = jax.lax.stop_gradient(tgt_tab)  # columns: v, dv/da3 (3), dv/ds, d2v/(ds da3) (3)
+        da3 = a3 - jax.lax.stop_gradient(a3)  # zero, with the derivative of a3
+
+        def target_at(s):
+            row = _lookup(spd, s, h, M)
+            return row[0] + row[1:4] @ da3, row[4] + row[5:8] @ da3
 
         def resist(vx):
             down, drag = vehicle.aero_forces(car, CLA, CDA, vx)
@@ -329,7 +350,7 @@ def _build(car: CarParams, wing_fn: Callable, drv: Driver, itg: Integrator, M: i
             row = _lookup(table, s, h, M)
             delta = steer(y)
             # -- longitudinal: feed-forward + P on the target speed, previewed
-            tgt = _lookup(spd, s + drv.speed_preview * vx, h, M)
+            tgt = target_at(s + drv.speed_preview * vx)
             v_cmd = tgt[0]
             if drv.wide_gain:
                 # running wide: the predicted offset from the line towards the outside of the
@@ -393,7 +414,7 @@ def _build(car: CarParams, wing_fn: Callable, drv: Driver, itg: Integrator, M: i
 
         # initial state: on the line at the start (slowest apex), at the target speed, steady yaw
         row0 = _lookup(table, s0, h, M)
-        vx0 = _lookup(v_t, s0, h, M)
+        vx0 = target_at(s0)[0]
         r0 = vx0 * row0[C["kappa_line"]]
         vy0, d0 = steady_corner(vx0, r0, resist(vx0))
         zero = jnp.zeros_like(vx0)
