@@ -38,25 +38,38 @@ def _ccs(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray):
     return sp, perm
 
 
-def nlp_derivative_functions(tr: Transcription, car) -> dict:
-    """``{"grad_f", "jac_g", "hess_lag"}`` Functions for ``nlpsol`` options."""
-    if tr.free_design:
-        return _free_design_functions(tr, car)
-    N, h = tr.N, tr.h
+def _node_lagrangian(tr: Transcription, car):
+    """The per-node SX pieces both NLP variants differentiate.
+
+    Node k's share of the Lagrangian in its scaled variables ``z`` (7):
+    ``sigma (c + reg) + mu . path - h/2 lam . fs`` with ``lam`` the sum of the
+    defect multipliers of intervals k and k-1 (``fs`` enters both).
+    Returns ``(z, kappa, aero, fs, path, c, sigma, lam, mu, L_k, hess_z L_k, triu)``.
+    """
     node = node_function(car)
     z = ca.SX.sym("z", 7)
     kap = ca.SX.sym("kappa")
     aero = ca.SX.sym("aero", 3)
     dx, path, dt_ds = node(z[:5] * X_SCALE, z[5:] * U_SCALE, kap, aero)
     fs = dx / X_SCALE
-    c = h * dt_ds / tr.T_ref
+    c = tr.h * dt_ds / tr.T_ref
     sigma = ca.SX.sym("sigma")
     lam = ca.SX.sym("lam", 5)
     mu = ca.SX.sym("mu", 3)
     r0, r1 = tr.reg
-    Lk = sigma * (c + 2 * r0 * z[5] ** 2 + 2 * r1 * z[6] ** 2) + ca.dot(mu, path) - 0.5 * h * ca.dot(lam, fs)
+    Lk = sigma * (c + 2 * r0 * z[5] ** 2 + 2 * r1 * z[6] ** 2) + ca.dot(mu, path) - 0.5 * tr.h * ca.dot(lam, fs)
     Hk = ca.hessian(Lk, z)[0]
     triu = [(i, j) for j in range(7) for i in range(j + 1)]
+    return z, kap, aero, fs, path, c, sigma, lam, mu, Lk, Hk, triu
+
+
+def nlp_derivative_functions(tr: Transcription, car) -> dict:
+    """``{"grad_f", "jac_g", "hess_lag"}`` Functions for ``nlpsol`` options."""
+    if tr.free_design:
+        return _free_design_functions(tr, car)
+    N, h = tr.N, tr.h
+    r0, r1 = tr.reg
+    z, kap, aero, fs, path, c, sigma, lam, mu, Lk, Hk, triu = _node_lagrangian(tr, car)
     f_grad = ca.Function("node_grad", [z, kap, aero], [c, ca.gradient(c, z)]).expand()
     f_jac = ca.Function("node_jac", [z, kap, aero],
                         [fs, path, ca.vec(ca.jacobian(fs, z)), ca.vec(ca.jacobian(path, z))]).expand()
@@ -162,21 +175,9 @@ def _free_design_functions(tr: Transcription, car) -> dict:
     """Derivatives of the simultaneous NLP: the node blocks of the fixed-design NLP plus
     the dense design columns, all through the 3 car-aero values ``a(z_design)``."""
     N, h, nd = tr.N, tr.h, tr.n_design
-    node = node_function(car)
-    z = ca.SX.sym("z", 7)
-    kap = ca.SX.sym("kappa")
-    aero = ca.SX.sym("aero", 3)
-    aZ = ca.SX.sym("aZ", 3, nd)
-    dx, path, dt_ds = node(z[:5] * X_SCALE, z[5:] * U_SCALE, kap, aero)
-    fs = dx / X_SCALE
-    c = h * dt_ds / tr.T_ref
-    sigma = ca.SX.sym("sigma")
-    lam = ca.SX.sym("lam", 5)
-    mu = ca.SX.sym("mu", 3)
     r0, r1 = tr.reg
-    Lk = sigma * (c + 2 * r0 * z[5] ** 2 + 2 * r1 * z[6] ** 2) + ca.dot(mu, path) - 0.5 * h * ca.dot(lam, fs)
-    Hk = ca.hessian(Lk, z)[0]
-    triu = [(i, j) for j in range(7) for i in range(j + 1)]
+    z, kap, aero, fs, path, c, sigma, lam, mu, Lk, Hk, triu = _node_lagrangian(tr, car)
+    aZ = ca.SX.sym("aZ", 3, nd)
     f_grad = ca.Function("node_grad", [z, kap, aero], [c, ca.gradient(c, z), ca.gradient(c, aero)]).expand()
     f_jac = ca.Function("node_jac", [z, kap, aero, aZ],
                         [fs, path, ca.vec(ca.jacobian(fs, z)), ca.vec(ca.jacobian(path, z)),
