@@ -9,8 +9,13 @@ the benchmark also checks that they give the same numbers.
 
     python benchmarks/bench_season.py [--ds 4] [--max-evals 8] [--workers 2] [--dask] [--parallel-first]
 
-Prints the measured numbers; the machine's load average is printed too,
-because other processes on the machine share the cores and move both times.
+Prints the measured numbers, with the machine's load average and CPU pressure
+and a machine check (the wall ratio of equal CPU-bound jobs on the same number
+of processes), because other programs sharing the cores move both times: on a
+busy Linux machine with autogroup scheduling all processes of one session
+share one fair share, and the check then shows ~1.0x instead of 0.5x.  The
+CPU critical-path ratio (per evaluation, the busiest worker's CPU seconds) is
+the ratio an idle machine would show before start-up and transfers.
 """
 from __future__ import annotations
 
@@ -76,6 +81,14 @@ def machine_parallel_ratio(workers: int, n: int = 8_000_000) -> float:
     return t_par / t_one
 
 
+def autogroup_note() -> str:
+    try:
+        on = open("/proc/sys/kernel/sched_autogroup_enabled").read().strip() == "1"
+    except OSError:
+        return ""
+    return "; Linux autogroup on: this session's processes share one fair share" if on else ""
+
+
 def cpu_pressure() -> str:
     try:
         return open("/proc/pressure/cpu").readline().split()[1]  # some avg10=...
@@ -100,7 +113,7 @@ def main(argv=None) -> int:
 
     m0 = machine_parallel_ratio(a.workers)
     print(f"  machine check: {a.workers} equal CPU-bound jobs on {a.workers} processes take {m0:.2f}x the serial "
-          f"wall (1/{a.workers} = {1 / a.workers:.2f} on an idle machine)")
+          f"wall (1/{a.workers} = {1 / a.workers:.2f} on an idle machine){autogroup_note()}")
     order = ["processes", "serial"] if a.parallel_first else ["serial", "processes"]
     runs = {}
     for b in order:

@@ -771,6 +771,8 @@ class Season:
         specs = parse_tracks(tracks) if isinstance(tracks, str) or all(isinstance(t, str) for t in tracks) else None
         self.track_objs = load_tracks(specs) if specs is not None else list(tracks)
         self.names = [t.name for t in self.track_objs]
+        if not self.names or len(set(self.names)) < len(self.names):
+            raise SeasonError(f"a season needs distinct tracks, got {self.names}")
         self.weights = parse_weights(weights, len(self.track_objs))
         if not (isinstance(ds, (int, float)) and math.isfinite(ds) and ds > 0):
             raise SeasonError(f"--ds must be a positive grid step in metres, got {ds!r}")
