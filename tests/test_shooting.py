@@ -190,8 +190,8 @@ def test_external_wing_bridge_same_value_and_gradient_as_traced():
     bridged = external_wing(numpy_wing("seed-incar"))
     th = jnp.asarray(BASE)
     np.testing.assert_allclose(np.asarray(bridged(th)), np.asarray(traced(th)), rtol=1e-14)
-    J_t = jax.jacrev(traced)(th)
-    J_b = jax.jacrev(bridged)(th)
+    J_t = jax.jit(jax.jacrev(traced))(th)
+    J_b = jax.jit(jax.jacrev(bridged))(th)
     np.testing.assert_allclose(np.asarray(J_b), np.asarray(J_t), rtol=1e-6, atol=1e-9)
     f_t = jax.jit(jax.value_and_grad(lambda t: _proxy_lap_time(traced, t, k, ds, car)))
     f_b = jax.jit(jax.value_and_grad(lambda t: _proxy_lap_time(bridged, t, k, ds, car)))
@@ -201,7 +201,7 @@ def test_external_wing_bridge_same_value_and_gradient_as_traced():
     np.testing.assert_allclose(np.asarray(g_b), np.asarray(g_t), rtol=1e-5, atol=1e-9)
     # vmap calls the NumPy code once per batch member (vmap_method="sequential")
     batch = jnp.stack([th, th.at[0].set(0.25), th.at[10].set(6.0)])
-    gb = jax.vmap(jax.grad(lambda t: _proxy_lap_time(bridged, t, k, ds, car)))(batch)
+    gb = jax.jit(jax.vmap(jax.grad(lambda t: _proxy_lap_time(bridged, t, k, ds, car))))(batch)
     for i in range(3):
         np.testing.assert_allclose(np.asarray(gb[i]), np.asarray(f_t(batch[i])[1]), rtol=1e-5, atol=1e-9)
 
