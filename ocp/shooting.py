@@ -644,7 +644,9 @@ def shoot_summary(track_spec, design=None, *, reference="centre", model: str | A
 
     ``track_spec``: a bundled name, a CSV path or a :class:`tracks.Track`;
     ``design``: ``None``/``"baseline"``, ``name=value`` overrides (str or list)
-    or a JSON file (:meth:`aero.design.DesignSpace.parse`), or a design vector.
+    or a JSON file (:meth:`aero.design.DesignSpace.parse`), or a design vector;
+    ``reference``: ``"centre"``, ``"ocp"`` (solve the OCP at this design and follow
+    its racing line), the path of a saved OCP result (``.npz``), a LapResult or ``(s, n)``.
     Returns ``{"lap_time_s", "dT_dtheta": {name: s per unit}, "compile_s", "run_s"}``
     and extras.  ``compile_s`` is the first call of lap time + gradient (trace,
     compile, one run) minus ``run_s``, the wall time of a second call.
@@ -661,6 +663,14 @@ def shoot_summary(track_spec, design=None, *, reference="centre", model: str | A
         theta = mdl.space.parse(design)
     else:
         theta = mdl.space.validate(design)
+    if isinstance(reference, str) and reference.lower() == "ocp":
+        from .solve import LapOCP  # the OCP's racing line at this design (one solve, ds = 2 m)
+
+        reference = LapOCP(track, 2.0, mdl, car).solve(theta)
+    elif isinstance(reference, str) and reference.lower().endswith(".npz"):
+        from .results import LapResult  # a saved OCP result (winglap solve --out)
+
+        reference = LapResult.load(reference)
     sim = ShootingLap(track, reference, model=mdl, car=car, driver=driver, integrator=integrator, **kw)
     th = jnp.asarray(theta)
     t0 = time.perf_counter()
