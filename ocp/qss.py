@@ -91,7 +91,8 @@ def qss_lap(car: CarParams, s: np.ndarray, kappa: np.ndarray, length: float, CLA
 
     def sweep(sign):
         v = v_cap.copy()
-        idx = order if sign > 0 else order[::-1]
+        # both sweeps start at the slowest corner, where v = v_cap is binding
+        idx = order if sign > 0 else (start - np.arange(N)) % N
         prev = idx[0]
         for i in idx[1:]:
             h = ds[prev] if sign > 0 else ds[i]

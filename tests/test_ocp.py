@@ -199,6 +199,29 @@ def test_point_mass_variant_reproduces_the_quasi_steady_lap(s3100):
     assert np.max(r["v"] - q.v) < 0.5
 
 
+def test_qss_profile_respects_the_braking_limit_everywhere(s3100):
+    """Both sweeps start at the slowest corner: no node brakes harder than the car can."""
+    from aero import get_model
+    from ocp.params import default_car
+    from ocp.qss import long_force_limits, qss_lap, resistance
+
+    car = default_car()
+    a = get_model("seed-incar").car(REAR_WING.baseline)
+    CLA, CDA, beta = float(a.CLA), float(a.CDA), float(a.beta_f)
+    s = np.arange(0.0, s3100.length, 2.0)
+    k = s3100.kappa_at(s)
+    for shift in (0, 1, 377):  # the start of the node list must not matter
+        ks = np.roll(k, shift)
+        q = qss_lap(car, s, ks, s3100.length, CLA, CDA, beta)
+        # deceleration from node i to i+1 at the segment's midpoint speed and curvature
+        vm = 0.5 * (q.v + np.roll(q.v, -1))
+        km = 0.5 * (ks + np.roll(ks, -1))
+        _, brake = long_force_limits(car, vm, km, CLA, CDA, beta)
+        decel_max = (brake + resistance(car, vm, CLA, CDA)) / car.mass
+        assert np.all(-q.ax <= decel_max * 1.02 + 1e-6), np.argmax(-q.ax - decel_max)
+        assert np.all(q.v <= q.v_cap + 1e-9)
+
+
 @pytest.mark.slow
 def test_mesh_convergence(s3100):
     T2 = LapOCP(s3100, ds=2.0).solve().lap_time
