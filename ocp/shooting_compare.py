@@ -5,7 +5,7 @@ Library side of ``studies/compare_shooting.py``.  For a track and a design:
 * the OCP (:class:`ocp.solve.LapOCP`): minimum lap time and multiplier gradient;
 * the shooting lap (:class:`ocp.shooting.ShootingLap`) on the centre line and on
   the OCP's racing line: lap time and ``jax.grad``;
-* the open-loop / light-feedback replay of the OCP's controls
+* the open-loop replay of the OCP's controls (implicit trapezoid; RK4 open loop and with light feedback)
   (:func:`ocp.shooting_replay.replay_ocp`);
 * where the shooting lap loses time: the running time gap against the OCP as
   a function of s, split into corners and straights and into 100-m sectors;
@@ -37,7 +37,7 @@ class Comparison:
     shoot: dict = field(repr=False)  # reference name -> ShootResult
     grads: dict = field(repr=False)  # name -> (15,) gradient
     gap: dict = field(repr=False)  # reference name -> (s, gap) running time gap
-    replay: dict = field(repr=False)  # "open_loop" / "light_feedback" -> ReplayResult
+    replay: dict = field(repr=False)  # "open_loop" / "open_loop_rk4" / "light_feedback_rk4" -> ReplayResult
 
 
 def time_gap(ocp_res, shoot_res, length: float) -> tuple[np.ndarray, np.ndarray]:
@@ -142,8 +142,9 @@ def compare(track, theta=None, *, ds: float = 2.0, model=DEFAULT_LAP_MODEL, ocp_
         shoot[ref_name], grads[ref_name], aux[ref_name] = r, g, ax
         gaps[ref_name] = time_gap(res, r, track.length)
 
-    replay = {"open_loop": replay_ocp(res, track, model=mdl),
-              "light_feedback": replay_ocp(res, track, model=mdl, feedback=LIGHT_FEEDBACK)}
+    replay = {"open_loop": replay_ocp(res, track, model=mdl),  # implicit trapezoid, the OCP's rule
+              "open_loop_rk4": replay_ocp(res, track, model=mdl, scheme="rk4"),
+              "light_feedback_rk4": replay_ocp(res, track, model=mdl, scheme="rk4", feedback=LIGHT_FEEDBACK)}
 
     summary = {
         "track": track.name, "length_m": track.length, "aero_model": mdl.name, "ocp_ds_m": res.ds,
@@ -216,9 +217,9 @@ def plot_comparison(cmp: Comparison, out_dir, names=None) -> list:
         o = np.argsort(st)
         ax[0].plot(st[o], r.traces["v"][o] * 3.6, color=colours[ref_name], lw=1.0,
                    label=f"shooting, {ref_name.replace('_', ' ')} ({r.lap_time:.2f} s)")
-    rp = cmp.replay["light_feedback"]
+    rp = cmp.replay["open_loop"]
     ax[0].plot(rp.traces["s"][:-1], rp.traces["v"][:-1] * 3.6, ":", color="tab:green",
-               lw=1.0, label=f"OCP controls replayed, light feedback ({rp.lap_time_replay:.2f} s)")
+               lw=1.0, label=f"OCP controls replayed open loop ({rp.lap_time_replay:.2f} s)")
     ax[0].set_ylabel("speed [km/h]")
     ax[0].legend(loc="lower right", fontsize=8)
     ax[0].set_title(f"{cmp.track}: OCP vs forward shooting ({cmp.summary['aero_model']})")

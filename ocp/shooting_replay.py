@@ -41,6 +41,7 @@ class ReplayResult:
     centre_on_track: bool  # the car's centre stayed between the track edges
     s_drift_1m: float | None  # arc length where |n - n_ocp| first exceeds 1 m (None: never)
     substeps: int
+    scheme: str
     feedback: tuple | None  # None: open loop
     max_steer_correction: float  # [rad] largest feedback steer added to the OCP's
     rms_steer_correction: float  # [rad]
@@ -49,15 +50,32 @@ class ReplayResult:
     traces: dict = field(repr=False)
 
 
-def replay_ocp(result, track, *, car: CarParams | None = None, model=None, substeps: int = 4,
-               feedback: tuple[float, float, float, float, float] | None = None) -> ReplayResult:
-    """Integrate the OCP's controls in s (RK4, ``substeps`` per OCP interval).
+def replay_ocp(result, track, *, car: CarParams | None = None, model=None, substeps: int | None = None,
+               feedback: tuple[float, float, float, float, float] | None = None,
+               scheme: str = "trapezoid") -> ReplayResult:
+    """Integrate the OCP's controls in s with a fixed-step scheme, ``substeps`` steps per OCP interval.
+
+    ``scheme="trapezoid"`` (default, 1 substep): the implicit trapezoidal rule,
+    each step solved by Newton's method (6 iterations, exact 6x6 Jacobian by
+    ``jax.jacfwd``).  On the OCP's own grid it is the rule the OCP collocates,
+    so the open-loop replay reproduces the OCP's trajectory up to the solver
+    tolerance times the growth of the (unstable at the tyre peak) lateral
+    dynamics.  ``scheme="rk4"`` (default 4 substeps): classical explicit RK4 on
+    linearly interpolated controls; it differs from the OCP's trapezoidal
+    solution by the discretisation error, which the unstable lateral dynamics
+    amplify, so the open-loop RK4 replay drifts off the OCP's line (reported).
 
     ``feedback=None``: pure open loop.  ``feedback=(k_n, k_xi, k_r, k_vy, k_v)``: the
     OCP's steer plus ``-k_n (n - n*) - k_xi (xi - xi*) - k_r (r - r*) + k_vy (vy - vy*)`` [rad] and
     its longitudinal command plus ``-k_v m (vx - vx*)`` [N], where * are the OCP's
     states at the same s (the size of these corrections is reported).
     """
+    if scheme not in ("trapezoid", "rk4"):
+        raise ValueError(f"scheme must be 'trapezoid' or 'rk4', got {scheme!r}")
+    if substeps is None:
+        substeps = 1 if scheme == "trapezoid" else 4
+    if substeps < 1:
+        raise ValueError(f"substeps must be >= 1, got {substeps}")
     car = car or default_car()
     model = get_model(model or result.model)
     tr = result.traces
@@ -73,7 +91,7 @@ def replay_ocp(result, track, *, car: CarParams | None = None, model=None, subst
     U_next = np.roll(U, -1, axis=0)
     x0 = np.array([tr["n"][0], tr["xi"][0], tr["vx"][0], tr["vy"][0], tr["r"][0], 0.0])
 
-    run = _replay_function(car, substeps)
+    run = _replay_function(car, substeps, scheme)
     _, (X, d_corr, f_corr) = run(jnp.asarray(x0), jnp.asarray(U), jnp.asarray(U_next), jnp.asarray(gains),
                                  jnp.asarray([CLA, CDA, beta]), jnp.float64(h / substeps))
     X = np.vstack([x0, np.asarray(X)])  # states at s = 0, h, ..., L
@@ -95,7 +113,7 @@ def replay_ocp(result, track, *, car: CarParams | None = None, model=None, subst
         max_bound_excess_m=float(np.max(excess)),
         centre_on_track=bool(np.all((n_rep <= wl) & (n_rep >= -wr))),
         s_drift_1m=_first(s_nodes, ~(np.abs(n_rep - tr["n"]) <= 1.0)),
-        substeps=substeps, feedback=feedback,
+        substeps=substeps, scheme=scheme, feedback=feedback,
         max_steer_correction=float(np.nanmax(np.abs(d_corr))),
         rms_steer_correction=float(np.sqrt(np.nanmean(d_corr**2))),
         rms_steer_ocp=float(np.sqrt(np.mean(np.asarray(tr["delta"]) ** 2))),
@@ -114,9 +132,9 @@ def _first(s, mask):
 LIGHT_FEEDBACK = (0.01, 0.2, 0.0, 0.02, 0.5)
 
 
-def _replay_function(car: CarParams, substeps: int):
-    """Jitted ``run(x0, U, U_next, gains, aero3, hs)``: RK4 in s over every OCP interval."""
-    key = (tuple(sorted(car.values.items())), substeps)
+def _replay_function(car: CarParams, substeps: int, scheme: str = "rk4"):
+    """Jitted ``run(x0, U, U_next, gains, aero3, hs)``: RK4 or implicit trapezoid in s over every OCP interval."""
+    key = (tuple(sorted(car.values.items())), substeps, scheme)
     if key in _CACHE:
         return _CACHE[key]
 
@@ -133,9 +151,26 @@ def _replay_function(car: CarParams, substeps: int):
         dt_ds, dn_ds, dxi_ds = vehicle.curvilinear_rates(n, xi, vx, vy, r, u[2])
         return jnp.stack([dn_ds, dxi_ds, dt_ds * b["vx_dot"], dt_ds * b["vy_dot"], dt_ds * b["r_dot"], dt_ds])
 
+    def trapezoid_step(x, ua, ub, k, a3, hs):
+        fa = f(x, ua, k, a3)
+        x_new = x + hs * fa  # explicit Euler predictor, then Newton on the trapezoid residual
+
+        def resid(y):
+            return y - x - 0.5 * hs * (fa + f(y, ub, k, a3))
+
+        for _ in range(6):
+            x_new = x_new - jnp.linalg.solve(jax.jacfwd(resid)(x_new), resid(x_new))
+        return x_new
+
     def run(x0, U, Un, k, a3, hs):
         def interval(x, uu):
             u0, u1 = uu
+            if scheme == "trapezoid":
+                for j in range(substeps):
+                    ua, ub = (u0 + (u1 - u0) * w for w in (j / substeps, (j + 1) / substeps))
+                    x = trapezoid_step(x, ua, ub, k, a3, hs)
+                _, _, d_corr, f_corr = controls(x, u1, k)
+                return x, (x, d_corr, f_corr)
             for j in range(substeps):
                 a = j / substeps
                 ua, um, ub = (u0 + (u1 - u0) * w for w in (a, a + 0.5 / substeps, a + 1.0 / substeps))

@@ -259,15 +259,26 @@ def test_replay_of_ocp_controls(ocp4):
     f, T, _ = ocp4
     res = f.evaluator.last
     tr = load_track("synthetic-3100")
-    light = replay_ocp(res, tr, feedback=LIGHT_FEEDBACK)
+    # pure open loop with the OCP's own rule (implicit trapezoid on its grid): the controls as a
+    # function of s only, no feedback; the lap time and the line are reproduced
+    open_loop = replay_ocp(res, tr)
+    assert open_loop.scheme == "trapezoid" and open_loop.feedback is None
+    assert abs(open_loop.rel_error) < 0.005
+    assert abs(open_loop.rel_error) < 1e-5  # in fact to the solver tolerance (measured 1e-7 level)
+    assert open_loop.centre_on_track and open_loop.max_bound_excess_m < 1e-3
+    assert open_loop.max_n_drift_m < 0.01
+    assert open_loop.max_steer_correction == 0.0
+    # open-loop RK4 on a finer grid integrates the same ODE with a different discretisation: it
+    # tracks the OCP until the tyres at their peak let the lateral state drift (reported)
+    rk4 = replay_ocp(res, tr, scheme="rk4")
+    assert rk4.s_drift_1m is None or rk4.s_drift_1m > 300.0
+    light = replay_ocp(res, tr, scheme="rk4", feedback=LIGHT_FEEDBACK)
     assert abs(light.rel_error) < 0.005
     assert light.centre_on_track and light.max_bound_excess_m < 0.25
     assert light.max_n_drift_m < 0.5
     assert light.rms_steer_correction < 0.05 * light.rms_steer_ocp  # the feedback is light
-    # pure open loop: integrates the same ODE, tracks the OCP until the tyres at their peak let
-    # the lateral state drift (reported, not hidden)
-    open_loop = replay_ocp(res, tr)
-    assert open_loop.s_drift_1m is None or open_loop.s_drift_1m > 300.0
+    with pytest.raises(ValueError, match="scheme"):
+        replay_ocp(res, tr, scheme="euler")
 
 
 # --------------------------------------------------------------------------- tracks
