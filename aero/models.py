@@ -101,10 +101,23 @@ def model_names() -> list[str]:
 
 
 def get_model(name: str | AeroModel = DEFAULT_LAP_MODEL) -> AeroModel:
+    """A model instance by name (or the instance itself).
+
+    ``external:module:function[:jacobian_function]`` wraps a Python function
+    as an :class:`aero.callback.ExternalAeroModel` (finite-difference Jacobian
+    unless a Jacobian function is named).
+    """
     if isinstance(name, AeroModel):
         return name
+    if isinstance(name, str) and name.startswith("external:"):
+        if name not in _INSTANCES:
+            from .callback import model_from_spec
+
+            _INSTANCES[name] = model_from_spec(name)
+        return _INSTANCES[name]
     if name not in _REGISTRY:
-        raise ValueError(f"unknown aero model {name!r}; available: {', '.join(_REGISTRY)}")
+        raise ValueError(f"unknown aero model {name!r}; available: {', '.join(_REGISTRY)}, "
+                         "or external:module:function[:jacobian_function]")
     if name not in _INSTANCES:
         _INSTANCES[name] = _REGISTRY[name]()
     return _INSTANCES[name]

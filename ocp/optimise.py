@@ -71,7 +71,8 @@ def ld_max(model: str | AeroModel, theta0=None) -> np.ndarray:
     """The L/D-max wing from ``theta0`` (default baseline), L-BFGS-B with the exact gradient."""
     model = get_model(model)
     sp = model.space
-    th = ca.SX.sym("theta", len(sp))
+    # an external solver enters as a casadi.Callback (MX only), its Jacobian via get_jacobian
+    th = (ca.SX if model.symbolic else ca.MX).sym("theta", len(sp))
     w = model.wing(th)
     neg = -w.CLA / w.CDA
     F = ca.Function("neg_ld", [th], [neg, ca.gradient(neg, th)])

@@ -92,9 +92,17 @@ class LapOCP:
         self.car = car or default_car()
         self.free_design = free_design
         self.ipopt = ipopt or IpoptSettings()
-        self.tr = transcribe(track, ds, self.car, self.model, free_design=free_design, reg=reg)
+        # external solvers (aero/callback.py): the wing values are the NLP parameters, the
+        # wrapped solver is called once per solve on the numeric design (the parameter route)
+        self.external = hasattr(self.model, "parameter_model") and not self.model.symbolic
+        if self.external and free_design:
+            raise ValueError(f"aero model {self.model.name!r} is an external solver: the simultaneous "
+                             "(free-design) NLP needs its second derivatives; optimise the design with "
+                             "lap_optimal_outer or ocp.surrogate_tr.lap_optimal_trust_region instead")
+        nlp_model = self.model.parameter_model() if self.external else self.model
+        self.tr = transcribe(track, ds, self.car, nlp_model, free_design=free_design, reg=reg)
         opts = {"ipopt": self.ipopt.options(), "print_time": False, "error_on_fail": False}
-        self.hand_derivatives = self.model.symbolic
+        self.hand_derivatives = nlp_model.symbolic
         self._sens = None
         if self.hand_derivatives:
             self._derivs = nlp_derivative_functions(self.tr, self.car)
@@ -165,8 +173,9 @@ class LapOCP:
         if warm is True:
             warm = self._last
         args = dict(lbx=self.tr.lbx, ubx=self.tr.ubx, lbg=self.tr.lbg, ubg=self.tr.ubg)
+        p = self.model.outputs(theta) if self.external else theta  # the NLP parameter
         if not self.free_design:
-            args["p"] = theta
+            args["p"] = p
         if isinstance(warm, Warm):
             args.update(x0=warm.x, lam_x0=warm.lam_x, lam_g0=warm.lam_g)
             opts_warm = True
@@ -179,7 +188,7 @@ class LapOCP:
         status = stats.get("return_status", "unknown")
         x = np.array(sol["x"]).ravel()
         if status not in OK_STATUSES:
-            name, s_w, viol = self._worst_violation(x, theta)
+            name, s_w, viol = self._worst_violation(x, p)
             raise SolveError(
                 f"Ipopt did not converge on {self.track.name} (status {status}, "
                 f"{stats.get('iter_count', '?')} iterations): worst constraint violation "
@@ -187,6 +196,7 @@ class LapOCP:
                 status, s_w, stats)
         self._last = Warm(x, np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel())
         self._last_theta = theta
+        self._last_p = p
         if self.free_design:
             theta_opt = self.space.denormalise(np.clip(self._last.x[7 * self.tr.N:], 0, 1))
             grad = self._design_gradient_free()
@@ -194,13 +204,19 @@ class LapOCP:
         else:
             theta_opt = theta
             tg = time.perf_counter()
-            grad = self._design_gradient(x, theta, sol)
+            grad = self._design_gradient(x, p, sol)
+            if self.external:  # chain rule through the wrapped solver's 3 x n Jacobian
+                dT_da, grad = grad, self.model.chain(theta, grad)
             grad_wall = time.perf_counter() - tg
         res = self._result(x, theta_opt, grad, stats, wall, opts_warm)
         res.objective = float(sol["f"]) * self.tr.T_ref
         res.gradient_wall_s = grad_wall
         if not self.free_design:
             res.dJ_dtheta = -np.array(sol["lam_p"]).ravel() * self.tr.T_ref
+        if self.external:
+            res.dT_da = dT_da  # dT/d(CLA, CDA, x_CoP) of the wing
+            res.dJ_da = res.dJ_dtheta  # the same for the NLP objective J (what output_hessian is of)
+            res.dJ_dtheta = self.model.chain(theta, res.dJ_dtheta)
         return res
 
     def _warm(self):
@@ -232,12 +248,27 @@ class LapOCP:
         the second-order share of the small regularisation, so it is exact up to
         that share (~0.1 %): enough for Newton steps on the design.
         """
+        if self.external:
+            raise RuntimeError(f"design_hessian: aero model {self.model.name!r} is an external solver "
+                               "without second derivatives, so d2T/dtheta2 is not available; "
+                               "output_hessian() gives the Hessian in the wing values (CLA, CDA, x_CoP)")
         if self.free_design or not self.hand_derivatives or self._last is None:
             raise RuntimeError("design_hessian needs a solved fixed-design OCP with symbolic aero")
+        return self._reduced_hessian()
+
+    def output_hessian(self) -> np.ndarray:
+        """External aero: the Hessian in the wing values a = (CLA, CDA, x_CoP) (3 x 3, s per unit^2)
+        at the last solution: the reduced Hessian of the NLP in its parameters, exact up to the
+        small regularisation's second-order share, as :meth:`design_hessian`."""
+        if not self.external or self._last is None:
+            raise RuntimeError("output_hessian needs a solved OCP with an external aero model")
+        return self._reduced_hessian()
+
+    def _reduced_hessian(self) -> np.ndarray:
         if self._sens is None:
             self._sens = RegularisationSensitivity(self.tr, self._derivs)
         last = self._last
-        _, H = self._sens.analyse(last.x, self._last_theta, last.lam_g, last.lam_x, hessian=True)
+        _, H = self._sens.analyse(last.x, self._last_p, last.lam_g, last.lam_x, hessian=True)
         return H * self.tr.T_ref
 
     def _design_gradient_free(self) -> np.ndarray:
