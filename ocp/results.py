@@ -30,6 +30,8 @@ class LapResult:
     objective: float = float("nan")  # lap time + control-rate regularisation [s]
     gradient_wall_s: float = 0.0  # time spent on dT/dtheta after the solve [s]
     dJ_dtheta: np.ndarray | None = field(default=None, repr=False)  # -lam_p: gradient of the NLP objective [s/unit]
+    # cold starts: one entry per Ipopt start (friction margin of the guess, status, iterations)
+    attempts: list = field(default_factory=list)
 
     @property
     def v_max_kmh(self) -> float:
@@ -47,6 +49,7 @@ class LapResult:
             "lap_time_s": self.lap_time,
             "status": self.status,
             "iterations": self.iterations,
+            "cold_attempts": len(self.attempts),
             "solve_wall_s": self.solve_wall_s,
             "n_nodes": self.n_nodes,
             "v_max_kmh": self.v_max_kmh,

@@ -47,6 +47,12 @@ class IpoptSettings:
     print_level: int = 0
     linear_solver: str = "mumps"
     extra: dict = field(default_factory=dict)
+    # cold starts: abandon a start after this many iterations and try the next guess
+    # (0 disables restarts); the friction margins of the next guesses' speed profiles
+    restart_after: int = 300
+    restart_margins: tuple = (0.75, 0.6)
+    # warm starts: after this many iterations without convergence, solve cold instead (0: never)
+    warm_fallback_after: int = 100
 
     def options(self) -> dict:
         o = {
@@ -179,12 +185,23 @@ class LapOCP:
         if isinstance(warm, Warm):
             args.update(x0=warm.x, lam_x0=warm.lam_x, lam_g0=warm.lam_g)
             opts_warm = True
+            sol = self._warm()(**args)
+            stats = dict(self._warm().stats())
+            budget = self.ipopt.warm_fallback_after
+            if budget and stats.get("return_status") not in OK_STATUSES \
+                    and int(stats.get("iter_count", 0)) >= budget:
+                # the warm start wandered (a far design): a cold start is cheaper and more reliable
+                warm_it = int(stats["iter_count"])
+                cold_args = {k: v for k, v in args.items() if k not in ("x0", "lam_x0", "lam_g0")}
+                sol, stats = self._cold(theta, cold_args)
+                stats["attempts"] = [{"friction_margin": None, "status": "warm start abandoned",
+                                      "iterations": warm_it}] + stats["attempts"]
+                stats["iter_count"] += warm_it
+                opts_warm = False
         else:
-            args["x0"] = self.initial_guess(theta)
             opts_warm = False
-        sol = (self._warm() if opts_warm else self.solver)(**args)
+            sol, stats = self._cold(theta, args)
         wall = time.perf_counter() - t0
-        stats = (self._warm() if opts_warm else self.solver).stats()
         status = stats.get("return_status", "unknown")
         x = np.array(sol["x"]).ravel()
         if status not in OK_STATUSES:
@@ -209,6 +226,7 @@ class LapOCP:
                 dT_da, grad = grad, self.model.chain(theta, grad)
             grad_wall = time.perf_counter() - tg
         res = self._result(x, theta_opt, grad, stats, wall, opts_warm)
+        res.attempts = list(stats.get("attempts", []))
         res.objective = float(sol["f"]) * self.tr.T_ref
         res.gradient_wall_s = grad_wall
         if not self.free_design:
@@ -219,11 +237,51 @@ class LapOCP:
             res.dJ_dtheta = self.model.chain(theta, res.dJ_dtheta)
         return res
 
+    def _cold(self, theta, args):
+        """Cold solve from the quasi-steady guess, with restarts.
+
+        The lap NLP is non-convex and Ipopt's path from a cold start is erratic:
+        most starts converge in 30-150 iterations, a few wander for thousands
+        (and can end in a poor local minimum).  So the first guesses get a budget
+        of ``IpoptSettings.restart_after`` iterations each; a start that has not
+        converged by then is abandoned and the next guess (a lower friction
+        margin of the quasi-steady speed profile, see ``restart_margins``) is
+        tried; the last attempt runs to ``max_iter``.  ``stats["attempts"]``
+        lists every attempt; ``iter_count`` is the total.
+        """
+        margins = (0.9,) + tuple(self.ipopt.restart_margins)
+        budget = self.ipopt.restart_after
+        if not budget or budget >= self.ipopt.max_iter:
+            margins = margins[:1]
+        attempts, total = [], 0
+        for k, margin in enumerate(margins):
+            last = k == len(margins) - 1
+            solver = self.solver if last else self._budget_solver()
+            sol = solver(**dict(args, x0=self.initial_guess(theta, friction_margin=margin)))
+            stats = dict(solver.stats())
+            total += int(stats.get("iter_count", 0))
+            attempts.append({"friction_margin": margin, "status": stats.get("return_status", "unknown"),
+                             "iterations": int(stats.get("iter_count", 0))})
+            if stats.get("return_status") in OK_STATUSES:
+                break
+        stats["iter_count"] = total
+        stats["attempts"] = attempts
+        return sol, stats
+
+    def _budget_solver(self):
+        """The cold solver with ``max_iter`` = ``restart_after`` (for the abandoned starts)."""
+        if getattr(self, "_budget", None) is None:
+            o = dict(self._opts)
+            o["ipopt"] = dict(o["ipopt"], max_iter=int(self.ipopt.restart_after))
+            self._budget = ca.nlpsol("lap_budget", "ipopt", self.tr.nlp, o)
+        return self._budget
+
     def _warm(self):
         """A second Ipopt instance that starts from the given primal-dual point at a small barrier."""
         if self._warm_solver is None:
             o = dict(self._opts)
             o["ipopt"] = dict(o["ipopt"], warm_start_init_point="yes", mu_init=1e-6,
+                              max_iter=int(self.ipopt.warm_fallback_after or self.ipopt.max_iter),
                               warm_start_bound_push=1e-9, warm_start_slack_bound_push=1e-9,
                               warm_start_mult_bound_push=1e-9)
             self._warm_solver = ca.nlpsol("lap_warm", "ipopt", self.tr.nlp, o)

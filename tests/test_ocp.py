@@ -199,6 +199,38 @@ def test_point_mass_variant_reproduces_the_quasi_steady_lap(s3100):
     assert np.max(r["v"] - q.v) < 0.5
 
 
+def test_cold_start_restarts_with_the_next_guess(s3100, coarse):
+    """A start that has not converged within ``restart_after`` iterations is abandoned for the
+    next guess; every attempt is reported and the iteration count is the total."""
+    _, r_ref = coarse
+    assert [a["friction_margin"] for a in r_ref.attempts][:1] == [0.9]
+    ocp = LapOCP(s3100, ds=4.0, ipopt=IpoptSettings(tol=1e-10, restart_after=5, restart_margins=(0.75,)))
+    r = ocp.solve()
+    assert [a["friction_margin"] for a in r.attempts] == [0.9, 0.75]
+    assert r.attempts[0] == {"friction_margin": 0.9, "status": "Maximum_Iterations_Exceeded", "iterations": 5}
+    assert r.attempts[1]["status"] == "Solve_Succeeded"
+    assert r.iterations == 5 + r.attempts[1]["iterations"]
+    assert r.summary()["cold_attempts"] == 2
+    assert abs(r.lap_time - r_ref.lap_time) < 0.05  # same lap (up to a neighbouring local minimum)
+    # no restarts when disabled; a failure of the only attempt is an error, not a result
+    ocp1 = LapOCP(s3100, ds=4.0, ipopt=IpoptSettings(max_iter=5, restart_after=0))
+    with pytest.raises(SolveError, match="Maximum_Iterations_Exceeded"):
+        ocp1.solve()
+
+
+def test_a_wandering_warm_start_falls_back_to_a_cold_solve(s3100):
+    ocp = LapOCP(s3100, ds=4.0, ipopt=IpoptSettings(warm_fallback_after=2))
+    r0 = ocp.solve()
+    far = REAR_WING.denormalise(np.full(len(REAR_WING), 0.8))  # far from the warm point
+    r = ocp.solve(far, warm=True)
+    assert r.attempts[0] == {"friction_margin": None, "status": "warm start abandoned", "iterations": 2}
+    assert r.attempts[1]["friction_margin"] == 0.9 and not r.warm_start
+    assert r.iterations == sum(a["iterations"] for a in r.attempts)
+    r_cold = LapOCP(s3100, ds=4.0).solve(far)
+    assert abs(r.lap_time - r_cold.lap_time) < 1e-6 * r_cold.lap_time
+    assert r0.lap_time > r.lap_time  # the far design (more wing) is faster here
+
+
 def test_qss_profile_respects_the_braking_limit_everywhere(s3100):
     """Both sweeps start at the slowest corner: no node brakes harder than the car can."""
     from aero import get_model

@@ -1,0 +1,155 @@
+"""Robustness and speed of the cold lap solve (issue: OCP robustness). Prints measured numbers.
+
+* a space-filling sample (scrambled Sobol, 32 designs) over the whole rear-wing
+  design box, each solved cold on synthetic-3100: convergence count, median /
+  max iterations, CPU and wall time per solve;
+* every circuit in ``../shared/tracks`` at ds = 3 m, cold: converged count,
+  iterations, lap times, CPU time;
+* the cold solves of the issue's targets (synthetic-3100 at ds = 2 m,
+  Catalunya at ds = 2.5 m) and the warm re-solve after a small design change.
+
+The machine is shared: CPU time (``time.process_time``) and iteration counts
+are the numbers to compare; wall times are printed beside them.  Every timed
+solve includes the initial guess (``LapOCP.solve`` builds it) but not the NLP
+construction, which is reported separately.
+
+    python benchmarks/bench_robustness.py [--skip-sweep] [--skip-tracks] [--skip-targets]
+        [--sweep-ds 2] [--tracks-ds 3] [--designs 32] [--ipopt '{"option": value}']
+
+``--ipopt`` adds Ipopt options (JSON) on top of the product's defaults, to
+compare settings in one run.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from aero import REAR_WING  # noqa: E402
+from ocp.solve import OK_STATUSES, IpoptSettings, LapOCP, SolveError  # noqa: E402
+from tracks import load_track  # noqa: E402
+
+SHARED = ROOT.parent / "shared" / "tracks"
+
+
+IPOPT_EXTRA: dict = {}
+
+
+def make_ocp(track, ds) -> LapOCP:
+    return LapOCP(track, ds=ds, ipopt=IpoptSettings(extra=dict(IPOPT_EXTRA)))
+
+
+def timed_solve(ocp: LapOCP, theta=None, warm=None) -> dict:
+    """One solve; never raises: a failed solve is reported with its status."""
+    c0, w0 = time.process_time(), time.perf_counter()
+    try:
+        r = ocp.solve(theta, warm=warm)
+        out = dict(ok=r.status in OK_STATUSES, status=r.status, it=r.iterations, T=r.lap_time)
+    except SolveError as e:
+        out = dict(ok=False, status=e.status, it=int(e.stats.get("iter_count", -1)), T=float("nan"))
+    out.update(cpu=time.process_time() - c0, wall=time.perf_counter() - w0)
+    return out
+
+
+def sobol_designs(n: int, seed: int = 0) -> np.ndarray:
+    from scipy.stats import qmc
+
+    u = qmc.Sobol(d=len(REAR_WING.names), scramble=True, seed=seed).random(n)
+    return qmc.scale(u, REAR_WING.low, REAR_WING.high)
+
+
+def _summary(rows: list[dict]) -> str:
+    its = [r["it"] for r in rows]
+    cpu = [r["cpu"] for r in rows]
+    wall = [r["wall"] for r in rows]
+    ok = sum(r["ok"] for r in rows)
+    return (f"{ok}/{len(rows)} converged; iterations median {statistics.median(its):.0f}, max {max(its)}; "
+            f"CPU median {statistics.median(cpu):.1f} s, max {max(cpu):.1f} s, total {sum(cpu):.0f} s; "
+            f"wall median {statistics.median(wall):.1f} s, max {max(wall):.1f} s")
+
+
+def sweep(ds: float, n: int):
+    track = load_track("synthetic-3100")
+    ocp = make_ocp(track, ds)
+    rows = []
+    for i, theta in enumerate(sobol_designs(n)):
+        r = timed_solve(ocp, theta)
+        rows.append(r)
+        print(f"  design {i:2d}: {r['status']:<26s} {r['it']:4d} it  T {r['T']:.4f} s  "
+              f"CPU {r['cpu']:.1f} s  wall {r['wall']:.1f} s", flush=True)
+    print(f"design sweep ({n} scrambled-Sobol designs over the 15-D box, synthetic-3100, ds={ds}, cold): "
+          + _summary(rows))
+    return rows
+
+
+def all_tracks(ds: float):
+    rows = []
+    for path in sorted(SHARED.glob("*.csv")):
+        track = load_track(path)
+        ocp = make_ocp(track, ds)
+        r = timed_solve(ocp)
+        r["name"] = path.stem
+        rows.append(r)
+        print(f"  {path.stem:<14s} N={ocp.tr.N:5d} {r['status']:<26s} {r['it']:4d} it  T {r['T']:9.4f} s  "
+              f"CPU {r['cpu']:5.1f} s  wall {r['wall']:5.1f} s", flush=True)
+    print(f"all circuits at ds={ds} (cold): " + _summary(rows))
+    return rows
+
+
+def targets():
+    s3100 = load_track("synthetic-3100")
+    ocp = make_ocp(s3100, 2.0)
+    r = timed_solve(ocp)
+    print(f"synthetic-3100 ds=2 cold: {r['status']}, {r['it']} it, lap {r['T']:.4f} s, CPU {r['cpu']:.2f} s, "
+          f"wall {r['wall']:.2f} s (+ build {ocp.build_s:.2f} s; target <= 5 s wall)")
+    # warm re-solve after a small design change (as benchmarks/bench_ocp.py)
+    ws = []
+    for k in range(3):
+        th = ocp.space.baseline.copy()
+        th[0] += 0.001 * (k + 1)
+        timed_solve(ocp)  # fresh base point
+        ws.append(timed_solve(ocp, th, warm=True))
+    print(f"warm re-solve after a small chord change: iterations {[w['it'] for w in ws]}, CPU median "
+          f"{statistics.median(w['cpu'] for w in ws):.2f} s = "
+          f"{100 * statistics.median(w['cpu'] for w in ws) / r['cpu']:.0f} % of the cold solve (target <= 15 %)")
+    if SHARED.exists():
+        cat = load_track(SHARED / "Catalunya.csv")
+        oc = make_ocp(cat, 2.5)
+        rc = timed_solve(oc)
+        print(f"Catalunya ds=2.5 cold: {rc['status']}, {rc['it']} it, lap {rc['T']:.4f} s, CPU {rc['cpu']:.2f} s, "
+              f"wall {rc['wall']:.2f} s (+ build {oc.build_s:.2f} s; target <= 10 s wall)")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--skip-sweep", action="store_true")
+    ap.add_argument("--skip-tracks", action="store_true")
+    ap.add_argument("--skip-targets", action="store_true")
+    ap.add_argument("--sweep-ds", type=float, default=2.0)
+    ap.add_argument("--tracks-ds", type=float, default=3.0)
+    ap.add_argument("--designs", type=int, default=32)
+    ap.add_argument("--ipopt", default="{}", help="extra Ipopt options as JSON")
+    a = ap.parse_args(argv)
+    IPOPT_EXTRA.update(json.loads(a.ipopt))
+    print(f"Ipopt options: {IpoptSettings(extra=IPOPT_EXTRA).options()}")
+    if not a.skip_targets:
+        targets()
+    if not a.skip_sweep:
+        sweep(a.sweep_ds, a.designs)
+    if not a.skip_tracks:
+        if SHARED.exists():
+            all_tracks(a.tracks_ds)
+        else:
+            print(f"no circuits at {SHARED}: skipped the all-tracks run")
+
+
+if __name__ == "__main__":
+    main()
