@@ -3,8 +3,13 @@
 Prints the median of repeated timings of: the numeric evaluation of
 ``casadi_function()`` alone (what every NLP function call pays), the
 evaluation of its Jacobian function ``f.jacobian()``, and a single
-Function returning [value, Jacobian] (expanded SX).  Run:
-``python benchmarks/bench_vlm.py [--repeat N]``.
+Function returning [value, Jacobian] (expanded SX); target <= 5 ms for the
+value with its Jacobian.  With ``--ocp`` also the full-lap OCP on
+synthetic-3100 (ds 2 m, cold, build + solve + gradient, median of
+``--ocp-repeat``) with ``--aero vlm`` against the reference surrogate
+(seed-incar): the wall ratio (target <= 1.5x) and the ratio per Ipopt
+iteration (the two wings differ, so the iteration counts may too).  Run:
+``python benchmarks/bench_vlm.py [--repeat N] [--ocp] [--ocp-repeat 3]``.
 """
 from __future__ import annotations
 
@@ -37,6 +42,8 @@ def median_ms(fn, *args, repeat: int = 500) -> float:
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=500)
+    ap.add_argument("--ocp", action="store_true", help="also time the lap OCP with vlm vs seed-incar")
+    ap.add_argument("--ocp-repeat", type=int, default=3)
     args = ap.parse_args(argv)
 
     model = VLMModel()
@@ -64,7 +71,36 @@ def main(argv: list[str] | None = None) -> dict:
     for k, v in res.items():
         print(f"  {k:24s} {v:.4g}" if isinstance(v, float) else f"  {k:24s} {v}")
     assert np.all(np.isfinite(np.array(f(theta))))
+    if args.ocp:
+        res.update(ocp_ratio(args.ocp_repeat))
     return res
+
+
+def ocp_ratio(repeat: int) -> dict:
+    import os
+
+    from ocp.solve import LapOCP
+    from tracks import load_track
+
+    track = load_track("synthetic-3100")
+    out = {}
+    for name in ("seed-incar", "vlm"):
+        walls, per_it = [], []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            ocp = LapOCP(track, ds=2.0, model=name)
+            r = ocp.solve()
+            walls.append(time.perf_counter() - t0)
+            per_it.append(r.solve_wall_s / r.iterations)
+        out[name] = (statistics.median(walls), statistics.median(per_it), r, ocp.build_s)
+        print(f"OCP synthetic-3100 ds=2 --aero {name}: wall {out[name][0]:.2f} s median of {repeat} "
+              f"(build {ocp.build_s:.2f} s), {r.iterations} it, {1e3 * out[name][1]:.1f} ms/it, "
+              f"lap {r.lap_time:.3f} s, wing CLA {r.wing['CLA']:.3f}")
+    ratio = out["vlm"][0] / out["seed-incar"][0]
+    ratio_it = out["vlm"][1] / out["seed-incar"][1]
+    print(f"vlm / seed-incar: wall {ratio:.2f}x (target <= 1.5x), per iteration {ratio_it:.2f}x "
+          f"(load average {os.getloadavg()[0]:.1f})")
+    return {"ocp_wall_ratio": ratio, "ocp_per_iteration_ratio": ratio_it}
 
 
 if __name__ == "__main__":
