@@ -95,8 +95,11 @@ def main(argv=None):
             print(f"  ds={ds}: N={n}, {t[:5]} s, {it} it, peak RSS {float(mb):.0f} MB")
         N = np.array([r[2] for r in rows], float)
         T = np.array([r[1] for r in rows])
+        IT = np.array([r[3] for r in rows], float)
         slope = np.polyfit(np.log(N), np.log(T), 1)[0]
-        print(f"scaling: wall ~ N^{slope:.2f} over ds in 4..0.5 m (target <= 1.3); "
+        slope_it = np.polyfit(np.log(N), np.log(T / IT), 1)[0]
+        print(f"scaling: wall ~ N^{slope:.2f} over ds in 4..0.5 m (target <= 1.3); per Ipopt iteration "
+              f"~ N^{slope_it:.2f} (the iteration counts of a cold start are erratic, so both are printed); "
               f"peak memory at ds=0.5: {rows[-1][4]:.0f} MB (target < 4096)")
 
 
