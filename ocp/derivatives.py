@@ -21,7 +21,10 @@ with CasADi's own derivatives to round-off (tested).
 """
 from __future__ import annotations
 
+from typing import Callable
+
 import casadi as ca
+
 import numpy as np
 
 from .transcription import U_SCALE, X_SCALE, Transcription, node_function
@@ -150,15 +153,34 @@ def nlp_derivative_functions(tr: Transcription, car) -> dict:
     Lxa = ca.reshape(ca.densify(Lxa), 7, 3 * N)
     ga = ca.vertcat(-0.5 * h * (ca.densify(fsa) + shift_left_blocks(ca.densify(fsa), 3)), ca.densify(patha))
     a_p = ca.jacobian(aero_p, p)
-    # second derivative of the Lagrangian in p: a_p' L_aa a_p + sum_i L_a_i hess(a_i)
-    La_sum = ca.sum2(La)
-    Laa_sum = ca.reshape(ca.sum2(ca.reshape(ca.densify(Laa), 9, N)), 3, 3)
-    Lpp = a_p.T @ Laa_sum @ a_p
-    for i in range(3):
-        Lpp = Lpp + La_sum[i] * ca.hessian(aero_p[i], p)[0]
-    dp = ca.Function("nlp_dp", [w, p, lam_f, lam_g], [Lxa, ga, a_p, Lpp],
-                     ["x", "p", "lam_f", "lam_g"], ["Lxa", "ga", "a_p", "Lpp"])
-    return {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess_lag, "_dp": dp}
+    dp = ca.Function("nlp_dp", [w, p, lam_f, lam_g], [Lxa, ga, a_p],
+                     ["x", "p", "lam_f", "lam_g"], ["Lxa", "ga", "a_p"])
+
+    def build_dpp() -> ca.Function:
+        # second derivative of the Lagrangian in p: a_p' L_aa a_p + sum_i L_a_i hess(a_i).  Only the
+        # design Hessian needs it, and the Hessians of a large aero model (vlm: ~5 s) are costly to
+        # build, so it is built on first use
+        La_sum = ca.sum2(La)
+        Laa_sum = ca.reshape(ca.sum2(ca.reshape(ca.densify(Laa), 9, N)), 3, 3)
+        Lpp = a_p.T @ Laa_sum @ a_p
+        for i in range(3):
+            Lpp = Lpp + La_sum[i] * ca.hessian(aero_p[i], p)[0]
+        return ca.Function("nlp_dpp", [w, p, lam_f, lam_g], [Lpp], ["x", "p", "lam_f", "lam_g"], ["Lpp"])
+
+    return {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess_lag, "_dp": dp, "_dpp": LazyFunction(build_dpp)}
+
+
+class LazyFunction:
+    """A CasADi Function built on its first call (for derivatives only some callers need)."""
+
+    def __init__(self, build: Callable[[], ca.Function]):
+        self._build = build
+        self._f: ca.Function | None = None
+
+    def __call__(self, *args):
+        if self._f is None:
+            self._f = self._build()
+        return self._f(*args)
 
 
 def shift_left_blocks(M, width: int):

@@ -43,7 +43,7 @@ class RegularisationSensitivity:
     def _mixed(self, x, p, lam_g):
         """d(grad_x L)/dp (7N x np) and dg/dp (8N x np), through the 3 car-aero values."""
         N = self.tr.N
-        Lxa, ga, a_p, _ = (np.array(ca.DM(m).full()) for m in self._derivs["_dp"](x, p, 1.0, lam_g))
+        Lxa, ga, a_p = (np.array(ca.DM(m).full()) for m in self._derivs["_dp"](x, p, 1.0, lam_g))
         return blocks_to_rows(Lxa, 7, N) @ a_p, blocks_to_rows(ga, 8, N) @ a_p
 
     def grad_R(self, x: np.ndarray) -> np.ndarray:
@@ -87,13 +87,14 @@ class RegularisationSensitivity:
         regularisation's second-order share), for Newton steps on the design.
         """
         lu = self._kkt(x, p, lam_g, lam_x)
-        Lxa, ga, a_p, Lpp = (np.array(ca.DM(m).full()) for m in self._derivs["_dp"](x, p, 1.0, lam_g))
+        Lxa, ga, a_p = (np.array(ca.DM(m).full()) for m in self._derivs["_dp"](x, p, 1.0, lam_g))
         N = self.tr.N
         B = np.vstack([blocks_to_rows(Lxa, 7, N) @ a_p, blocks_to_rows(ga, 8, N) @ a_p])
         y = lu.solve(np.concatenate([self.grad_R(x), np.zeros(B.shape[0] - x.size)]))
         dR = -(y @ B)
         if not hessian:
             return dR, None
+        Lpp = np.array(ca.DM(self._derivs["_dpp"](x, p, 1.0, lam_g)).full())
         Hred = Lpp - B.T @ lu.solve(B)
         return dR, 0.5 * (Hred + Hred.T)
 
