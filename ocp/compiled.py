@@ -146,6 +146,10 @@ class LibraryInfo:
 
 def build_library(ocp: LapOCP, cache_dir: str | Path | None = None, *, force: bool = False) -> LibraryInfo:
     """The shared library of ``ocp``'s NLP: from the cache, or generated and compiled into it."""
+    if getattr(ocp, "external", False):
+        raise ValueError(
+            f"compiled solve: aero model {ocp.model.name!r} is an external solver (a Python function); "
+            "the compiled NLP is for symbolic aero models (seed, seed-incar, vlm)")
     if not ocp.hand_derivatives:
         raise ValueError(
             f"compiled solve: needs the hand-built NLP derivatives (a symbolic aero model and a fixed "

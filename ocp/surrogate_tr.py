@@ -34,15 +34,28 @@ see :func:`fit_curvatures` -- that reproduces them in least squares (the
    there, one more call), grows the radius after a good step that reached
    the boundary, shrinks it after a poor one.
 
+Safeguards, each met in development runs: (a) the fitted curvature can put the
+model's optimum at the centre while the exact gradient says there is more to
+gain (it stopped 0.03-0.05 s above the optimum with the unscaled fit): then
+that step is taken with the linear wing model (``B = 0``, first-order exact);
+(b) after a rejected trial whose wing values the curvatures predicted worse
+than the linear model would have, the linear model is used until the next
+accepted step; (c) rejections that shrink the radius below ``xtol`` with the
+curvatures in use restart it at ``4 xtol`` with the linear model; only with
+the linear model is a radius below ``xtol`` taken as convergence.
+
 It stops when the projected gradient at the centre (exact: the solver's
-Jacobian times dT/da) is below ``gtol``, when the model step predicts less
-than ``min_gain_s`` (the lap solver's resolution) from inside the region, or
-when rejections shrink the radius below ``xtol``.  A small model step alone
-is not taken as convergence: a fitted curvature that is too large in some
-direction also gives small steps (seen with the unscaled fit: a stop 0.05 s
-above the optimum).  Since the model is exact to first order at every
-centre, this is a standard first-order-consistent trust-region method and
-converges to a stationary point of the true lap time.
+Jacobian times dT/da) is below ``gtol`` (default 1e-3 s per design range: no
+variable gains more than 1e-5 s from a 1e-2 move, the resolution the
+comparisons of optima use, see :func:`lap_sensitivity`), when the model step
+predicts less than ``min_gain_s`` (1e-6 s; below that an interior variable
+whose 1e-2 move is worth 1e-5 s is within about 3e-3 of its optimum) from
+inside the region, or when the radius falls below ``xtol`` as in (c).  A
+small model step alone is not taken as convergence: a fitted curvature that
+is too large in some direction also gives small steps.  Since the model is
+exact to first order at every centre, this is a first-order-consistent
+trust-region method and converges to a stationary point of the true lap time
+(a local one, like every loop here).
 
 The counts of solver calls are those of the model (:class:`~aero.callback.CallCounts`).
 """
@@ -191,7 +204,7 @@ def _projected(z, g):
 
 
 def lap_optimal_trust_region(ocp: LapOCP, theta0=None, *, radius: float = 0.25, max_radius: float = 1.0,
-                             max_iter: int = 60, gtol: float = 1e-4, min_gain_s: float = 1e-8,
+                             max_iter: int = 60, gtol: float = 1e-3, min_gain_s: float = 1e-6,
                              xtol: float = 1e-3, eta: float = 0.1, model: str = "quadratic",
                              inner_max_solves: int = 20, scaled_fit: bool = True, progress: bool = True,
                              on_iteration: Callable | None = None) -> TrustRegionResult:
@@ -204,10 +217,10 @@ def lap_optimal_trust_region(ocp: LapOCP, theta0=None, *, radius: float = 0.25, 
     ``"quadratic"`` (fitted curvatures, :func:`fit_curvatures` with
     ``scaled=scaled_fit``) or ``"linear"``; ``eta`` the acceptance threshold
     of the ratio test; ``inner_max_solves`` the lap solves one model
-    minimisation may take.  Stops: projected gradient below ``gtol`` [s per
-    design range], a model step inside the region predicting less than
-    ``min_gain_s`` (the lap solver's resolution), the radius below ``xtol``
-    after rejections, or ``max_iter`` iterations.  ``on_iteration(TRIteration)``
+    minimisation may take.  Stops (module docstring): projected gradient
+    below ``gtol`` [s per design range], a model step inside the region
+    predicting less than ``min_gain_s``, the radius below ``xtol`` with the
+    linear model, or ``max_iter`` iterations.  ``on_iteration(TRIteration)``
     is called after every outer iteration.
 
     Every wing call goes through ``ocp.model`` (counted there); the result's
@@ -259,6 +272,7 @@ def lap_optimal_trust_region(ocp: LapOCP, theta0=None, *, radius: float = 0.25, 
             print(msg, file=sys.stderr, flush=True)
 
     say(f"  start: lap {T_c:.5f} s, {(ext.calls - calls0).total} wing calls")
+    curved = model == "quadratic"  # use the fitted curvatures (off after they mispredicted a rejected trial)
     for it in range(1, max_iter + 1):
         g_c = G_c.T @ ga_c
         T_before = T_c
@@ -267,44 +281,74 @@ def lap_optimal_trust_region(ocp: LapOCP, theta0=None, *, radius: float = 0.25, 
             message = f"projected gradient below {gtol:g} s per design range"
             break
         if radius < xtol:
-            message = f"trust radius below {xtol:g} (converged to the solver's accuracy)"
-            break
-        B = fit_curvatures(z, a_c, G_c, data, scaled=scaled_fit) if model == "quadratic" else np.zeros((3, n, n))
-        local = LocalWingModel(z.copy(), a_c.copy(), G_c.copy(), B)
+            if curved:  # rejections with the fitted curvatures: retry with the first-order model
+                curved, radius = False, 4 * xtol
+                say(f"  iter {it:3d}: radius below {xtol:g} with fitted curvatures; linear wing model, "
+                    f"radius -> {radius:.3g}")
+            else:
+                message = f"trust radius below {xtol:g} (converged to the solver's accuracy)"
+                break
         lo, hi = np.maximum(z - radius, 0.0), np.minimum(z + radius, 1.0)
         w = hi - lo
-        state = {"warm": warm_c}
-        inner_start = n_lap
         u0 = (z - lo) / w
+        inner_start = n_lap
 
-        def evaluate(u):
-            zz = lo + np.clip(u, 0.0, 1.0) * w
-            if np.array_equal(u, u0):  # the centre: m = a_c, already solved
-                T, ga, warm, Haa, gJ = T_c, ga_c, warm_c, H_c, gJ_c
-            else:
-                a = local.value(zz)
-                try:
-                    T, ga, warm, gJ = lap_at(a, state["warm"])
-                    Haa = lap_ocp.design_hessian()
-                except (SolveError, ValueError) as exc:  # the model's wing values may be unsolvable
-                    return math.nan, np.zeros(n), np.zeros((n, n)), str(exc)
-            M = local.jacobian(zz)
-            g = M.T @ ga
-            H = M.T @ Haa @ M + np.einsum("i,ikl->kl", gJ, B)  # Haa is of J = T + regularisation
-            return T, g * w, H * np.outer(w, w), {"warm": warm, "T": T}
+        def minimise_model(B):
+            """Minimise T_lap(m(z)) in the region with the real lap OCP (lap solves only)."""
+            local = LocalWingModel(z.copy(), a_c.copy(), G_c.copy(), B)
+            state = {"warm": warm_c, "failed": 0}
 
-        def accept(tok):
-            state["warm"] = tok["warm"]
+            def evaluate(u):
+                zz = lo + np.clip(u, 0.0, 1.0) * w
+                if np.array_equal(u, u0):  # the centre: m = a_c, already solved
+                    T, ga, warm, Haa, gJ = T_c, ga_c, warm_c, H_c, gJ_c
+                else:
+                    try:
+                        T, ga, warm, gJ = lap_at(local.value(zz), state["warm"])
+                        Haa = lap_ocp.design_hessian()
+                    except (SolveError, ValueError) as exc:  # the model's wing values may be unsolvable
+                        state["failed"] += 1
+                        return math.nan, np.zeros(n), np.zeros((n, n)), str(exc)
+                M = local.jacobian(zz)
+                g = M.T @ ga
+                H = M.T @ Haa @ M + np.einsum("i,ikl->kl", gJ, B)  # Haa is of J = T + regularisation
+                return T, g * w, H * np.outer(w, w), {"warm": warm, "T": T}
 
-        inner = trust_region_newton(evaluate, u0, accept=accept, max_evals=inner_max_solves,
-                                    gtol=0.1 * gtol, radius=math.sqrt(n), min_gain=min_gain_s,
-                                    xtol=1e-6)
-        z_t = lo + np.clip(inner.z, 0.0, 1.0) * w
-        T_model = inner.value
-        step = z_t - z
-        step_inf = float(np.abs(step).max())
+            def accept(tok):
+                state["warm"] = tok["warm"]
+
+            # min_gain=-inf: never stop on the step's own prediction.  With the rank-deficient,
+            # indefinite Hessian of T(m(z)) the projected step of _box_newton_step can predict an
+            # increase (its Cauchy fallback is clipped at the box), which that test would take
+            # for convergence at the centre; a rejected trial shrinks the inner radius instead.
+            # gtol in the inner coordinates u = (z - lo) / w: a projected gradient below gtol / 10
+            # per unit of z, for the narrowest variable
+            inner = trust_region_newton(evaluate, u0, accept=accept, max_evals=inner_max_solves,
+                                        gtol=0.1 * gtol * float(w.min()), radius=math.sqrt(n),
+                                        min_gain=-math.inf, xtol=1e-6)
+            z_t = lo + np.clip(inner.z, 0.0, 1.0) * w
+            warm_t = inner.token["warm"] if isinstance(inner.token, dict) else warm_c
+            return local, z_t, inner.value, warm_t, state["failed"]
+
+        B = fit_curvatures(z, a_c, G_c, data, scaled=scaled_fit) if curved else np.zeros((3, n, n))
+        local, z_t, T_model, warm_model, failed = minimise_model(B)
+        step_inf = float(np.abs(z_t - z).max())
         pred = T_c - T_model
+        if B.any() and step_inf < 0.99 * radius and pred <= min_gain_s:
+            # the fitted curvature puts the model's optimum at the centre although the exact
+            # gradient (>= gtol here) says there is more to gain: a curvature fitted too large in
+            # some direction does that.  Fall back to the linear wing model (first-order exact) for
+            # this step; its trial brings the data that corrects the fit.
+            local, z_t, T_model, warm_model, failed = minimise_model(np.zeros_like(B))
+            step_inf = float(np.abs(z_t - z).max())
+            pred = T_c - T_model
+            say(f"  iter {it:3d}: fitted curvature contradicts the gradient; linear wing model for this step")
         inner_solves = n_lap - inner_start
+        if step_inf == 0.0 and failed:
+            # no model point could be solved: not convergence, a region too large for the model
+            radius = 0.25 * radius
+            say(f"  iter {it:3d}: the lap could not be solved at the model's wing values, radius -> {radius:.3g}")
+            continue
         if step_inf < 0.99 * radius and pred <= min_gain_s:
             # the model's minimiser lies inside the region and gains nothing the lap solver can
             # resolve.  (A small model step alone is no proof of convergence: a fitted curvature
@@ -318,7 +362,7 @@ def lap_optimal_trust_region(ocp: LapOCP, theta0=None, *, radius: float = 0.25, 
             continue
         a_t = ext.outputs(theta_of(z_t))
         try:
-            T_t, ga_t, warm_t, gJ_t = lap_at(a_t, inner.token["warm"] if isinstance(inner.token, dict) else warm_c)
+            T_t, ga_t, warm_t, gJ_t = lap_at(a_t, warm_model)
             H_t = lap_ocp.design_hessian()
         except SolveError:
             T_t = math.nan
@@ -329,6 +373,7 @@ def lap_optimal_trust_region(ocp: LapOCP, theta0=None, *, radius: float = 0.25, 
             G_t = ext.jacobian_normalised(theta_of(z_t))
             data.append((z_t.copy(), a_t.copy(), G_t.copy()))
             z, a_c, G_c, T_c, ga_c, warm_c, H_c, gJ_c = z_t, a_t, G_t, T_t, ga_t, warm_t, H_t, gJ_t
+            curved = model == "quadratic"
             if rho > 0.75 and step_inf > 0.8 * radius:
                 radius = min(2.0 * radius, max_radius)
             elif rho < 0.25:
@@ -336,6 +381,16 @@ def lap_optimal_trust_region(ocp: LapOCP, theta0=None, *, radius: float = 0.25, 
         else:
             data.append((z_t.copy(), a_t.copy(), None))
             radius = 0.25 * step_inf
+            if B.any():
+                # did the curvatures make the prediction worse than the first-order model would have?
+                # (errors of the wing values weighted by dT/da: what they cost in lap time)
+                s_t = z_t - z
+                err_q = abs(ga_c @ (a_t - local.value(z_t)))
+                err_l = abs(ga_c @ (a_t - a_c - G_c @ s_t))
+                if err_q > err_l:
+                    curved = False
+                    say(f"  iter {it:3d}: fitted curvatures mispredicted the trial "
+                        f"({err_q:.2e} s against {err_l:.2e} s linear): linear wing model until the next accept")
         rec = TRIteration(iteration=it, z_trial=z_t.copy(), lap_centre=float(T_before),
                           lap_model=float(T_model), lap_trial=float(T_t), rho=float(rho), accepted=bool(accepted),
                           radius=float(r_used), step_inf=step_inf, model_error=a_t - local.value(z_t),

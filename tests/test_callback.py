@@ -149,9 +149,17 @@ def test_output_hessian_is_the_design_hessian_in_the_wing_values(symbolic, user)
         ocp_e.design_hessian()
 
 
-def test_free_design_nlp_is_refused_for_an_external_solver(s3100):
+def test_what_needs_the_wings_second_derivatives_or_symbols_is_refused(s3100):
     with pytest.raises(ValueError, match="simultaneous"):
         LapOCP(s3100, ds=20.0, model=ExternalAeroModel(seed_numpy), free_design=True)
+    from ocp.compiled import compiled_ocp
+
+    with pytest.raises(ValueError, match="compiled solve: aero model 'ext' is an external solver"):
+        compiled_ocp(s3100, ds=25.0, model=ExternalAeroModel(seed_numpy, name="ext"))
+    with pytest.raises(TypeError, match="NumPy only"):
+        import jax.numpy as jnp
+
+        ExternalAeroModel(seed_numpy).wing(jnp.asarray(SP.baseline))
 
 
 # -- bad input ------------------------------------------------------------------------
