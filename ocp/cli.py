@@ -193,7 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
     a = sub.add_parser("aero", help="wing aero of a design")
     a.add_argument("--design", nargs="+", default=None, metavar="D",
                    help="'baseline', a JSON file {name: value}, or name=value overrides")
-    a.add_argument("--model", default=DEFAULT_LAP_MODEL, help=f"aero model: {', '.join(model_names())}")
+    a.add_argument("--model", default=DEFAULT_LAP_MODEL,
+                   help=f"aero model: {', '.join(model_names())}, or external:module:function[:jacobian]")
     common(a)
     a.set_defaults(func=cmd_aero)
 
@@ -210,7 +211,9 @@ def build_parser() -> argparse.ArgumentParser:
     so.add_argument("--track", required=True, metavar="T", help="bundled name, TUMFTM name or CSV path")
     so.add_argument("--design", nargs="+", default=None, metavar="D")
     so.add_argument("--ds", type=float, default=2.0, help="grid step [m] (default 2.0)")
-    so.add_argument("--aero", default=DEFAULT_LAP_MODEL, help=f"aero model: {', '.join(model_names())}")
+    so.add_argument("--aero", default=DEFAULT_LAP_MODEL,
+                    help=f"aero model: {', '.join(model_names())}, or external:module:function[:jacobian] "
+                         "(your Python wing solver, docs/external_solver.md)")
     so.add_argument("--out", default=None, metavar="DIR", help="write lap.npz, lap.json and plots here")
     common(so)
     so.add_argument("--compiled", action="store_true",
