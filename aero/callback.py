@@ -359,7 +359,8 @@ class ExternalAeroModel(AeroModel):
     def parameter_model(self) -> WingOutputModel:
         """The symbolic model the lap NLP is transcribed with (the wing values as parameters)."""
         if self._param_model is None:
-            self._param_model = WingOutputModel(f"{self.name}-outputs")
+            # a name CasADi accepts for its functions (the base class builds wing_aero_<name>)
+            self._param_model = WingOutputModel(re.sub(r"[\W_]+", "_", self.name).strip("_") + "_outputs")
         return self._param_model
 
 

@@ -260,6 +260,11 @@ def test_external_spec_by_name_and_on_the_command_line(tmp_path, monkeypatch, ca
     d = json.loads(capsys.readouterr().out)
     assert round(d["CLA"], 4) == 0.1194 and round(d["L_over_D"], 2) == 15.35
     assert d["model"] == "external:my_wing_solver:wing"
+    assert main(["solve", "--track", "synthetic-3100", "--ds", "25", "--aero", "external:my_wing_solver:wing",
+                 "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["aero_model"] == "external:my_wing_solver:wing" and 40 < d["lap_time_s"] < 70
+    assert set(d["dT_dtheta"]) == set(SP.names)
     for bad, msg in [("external:no_such_module_xyz:wing", "cannot import module"),
                      ("external:my_wing_solver:nope", "has no attribute 'nope'"),
                      ("external:my_wing_solver", "expected external:module:function")]:
