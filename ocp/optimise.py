@@ -197,19 +197,13 @@ def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: 
     def value(res):
         return res.lap_time if objective == "lap" else res.objective
 
-    def projected(z, g):
-        pg = g.copy()
-        pg[(z <= 0.0) & (g > 0)] = 0.0
-        pg[(z >= 1.0) & (g < 0)] = 0.0
-        return pg
-
     z = sp.normalise(theta0)
     res, g, H = evaluate(z)
     accepted["warm"] = res._warm
     best = res
     message = "maximum number of solves reached"
     while len(hist) < max_solves:
-        pg = projected(z, g)
+        pg = projected_gradient(z, g)
         if progress:
             print(f"  solve {len(hist):3d}: lap {res.lap_time:.5f} s  "
                   f"{'' if objective == 'lap' else f'J {res.objective:.5f} s  '}|proj dT/dz| {np.abs(pg).max():.2e} s  "
@@ -241,6 +235,14 @@ def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: 
             radius = 0.25 * np.linalg.norm(step)
     return OuterResult(theta=best.design, lap=best.lap_time, result=best, history=hist,
                        n_solves=len(hist), wall_s=time.perf_counter() - t0, message=message)
+
+
+def projected_gradient(z, g):
+    """The gradient on [0, 1]^n with the components that push out of the box at a bound zeroed."""
+    pg = g.copy()
+    pg[(z <= 0.0) & (g > 0)] = 0.0
+    pg[(z >= 1.0) & (g < 0)] = 0.0
+    return pg
 
 
 def _box_newton_step(z, g, H, free, radius):

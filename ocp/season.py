@@ -69,7 +69,7 @@ import numpy as np
 
 from aero import DEFAULT_LAP_MODEL, AeroModel, get_model
 
-from .optimise import _box_newton_step, lap_optimal_newton
+from .optimise import _box_newton_step, lap_optimal_newton, projected_gradient
 from .solve import LapOCP, SolveError
 
 #: environment of the worker processes: one thread per numerical library
@@ -604,13 +604,6 @@ class NewtonResult:
     message: str
 
 
-def _projected(z, g):
-    pg = g.copy()
-    pg[(z <= 0.0) & (g > 0)] = 0.0
-    pg[(z >= 1.0) & (g < 0)] = 0.0
-    return pg
-
-
 def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = None, max_evals: int = 25,
                         gtol: float = 1e-4, radius: float = 0.5, min_gain: float = 1e-5,
                         xtol: float = 1e-4, on_eval: Callable | None = None) -> NewtonResult:
@@ -655,10 +648,10 @@ def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = Non
         raise SeasonError(f"the objective could not be evaluated at the starting point ({tok})")
     if accept is not None:
         accept(tok)
-    report(z, v, g, tok, True, float("nan"), _projected(z, g))
+    report(z, v, g, tok, True, float("nan"), projected_gradient(z, g))
     message = "maximum number of evaluations reached"
     while n_evals < max_evals:
-        pg = _projected(z, g)
+        pg = projected_gradient(z, g)
         if np.abs(pg).max() < gtol:
             message = f"projected gradient below {gtol:g} per design range"
             break
@@ -687,7 +680,7 @@ def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = Non
                 radius = min(2.0 * radius, 2.0)
         else:
             radius = 0.25 * np.linalg.norm(step)
-        report(z_new, v_new, g_new, tok_new, accepted, rho, _projected(z_new, g_new) if math.isfinite(v_new) else None)
+        report(z_new, v_new, g_new, tok_new, accepted, rho, projected_gradient(z_new, g_new) if math.isfinite(v_new) else None)
     return NewtonResult(z=z, value=v, token=tok, n_evals=n_evals, message=message)
 
 

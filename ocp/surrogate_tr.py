@@ -71,6 +71,7 @@ import numpy as np
 
 from aero.callback import CallCounts, ExternalAeroModel
 
+from .optimise import projected_gradient
 from .season import trust_region_newton
 from .solve import LapOCP, SolveError
 
@@ -196,13 +197,6 @@ class TrustRegionResult:
     radius: float
 
 
-def _projected(z, g):
-    pg = g.copy()
-    pg[(z <= 0.0) & (g > 0)] = 0.0
-    pg[(z >= 1.0) & (g < 0)] = 0.0
-    return pg
-
-
 def lap_optimal_trust_region(ocp: LapOCP, theta0=None, *, radius: float = 0.25, max_radius: float = 1.0,
                              max_iter: int = 60, gtol: float = 1e-3, min_gain_s: float = 1e-6,
                              xtol: float = 1e-3, eta: float = 0.1, model: str = "quadratic",
@@ -276,7 +270,7 @@ def lap_optimal_trust_region(ocp: LapOCP, theta0=None, *, radius: float = 0.25, 
     for it in range(1, max_iter + 1):
         g_c = G_c.T @ ga_c
         T_before = T_c
-        pg = _projected(z, g_c)
+        pg = projected_gradient(z, g_c)
         if np.abs(pg).max() < gtol:
             message = f"projected gradient below {gtol:g} s per design range"
             break
