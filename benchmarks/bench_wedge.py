@@ -32,15 +32,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from aero import REAR_WING  # noqa: E402
 from ocp.optimise import lap_optimal_newton, lap_optimal_outer, lap_optimal_simultaneous  # noqa: E402
 from ocp.solve import LapOCP  # noqa: E402
 from tracks import load_track  # noqa: E402
-
-
-def ocp_space():
-    from aero import REAR_WING
-
-    return REAR_WING
 
 
 def load() -> str:
@@ -109,11 +104,11 @@ def main(argv=None):
     opt, _ = outer(track, a.ds, "newton")
     if a.lbfgsb:
         opt_b, _ = outer(track, a.ds, "lbfgsb")
-        dz = np.abs(ocp_space().normalise(opt.theta) - ocp_space().normalise(opt_b.theta))
+        dz = np.abs(REAR_WING.normalise(opt.theta) - REAR_WING.normalise(opt_b.theta))
         print(f"  Newton vs L-BFGS-B: lap {opt.lap - opt_b.lap:+.2e} s, max |dz| {dz.max():.2e} (normalised)")
     if not a.skip_simultaneous:
         res = simultaneous(track, a.ds, a.repeat)
-        dz = np.abs(ocp_space().normalise(res.design) - ocp_space().normalise(opt.theta))
+        dz = np.abs(REAR_WING.normalise(res.design) - REAR_WING.normalise(opt.theta))
         print(f"  simultaneous vs outer loop: lap {res.lap_time - opt.lap:+.2e} s, max |dz| {dz.max():.2e}")
     if a.main_job:
         main_job()

@@ -118,6 +118,7 @@ class LapOCP:
         self.solver = ca.nlpsol("lap", "ipopt", self.tr.nlp, opts)
         self._opts = opts
         self._warm_solver = None
+        self._budget = None  # the cold solver with the restart budget, built on first need
         self._out_fun, self._out_keys = node_outputs(self.car)
         self._last: Warm | None = None
         self.build_s = time.perf_counter() - t0
@@ -270,7 +271,7 @@ class LapOCP:
 
     def _budget_solver(self):
         """The cold solver with ``max_iter`` = ``restart_after`` (for the abandoned starts)."""
-        if getattr(self, "_budget", None) is None:
+        if self._budget is None:
             o = dict(self._opts)
             o["ipopt"] = dict(o["ipopt"], max_iter=int(self.ipopt.restart_after))
             self._budget = ca.nlpsol("lap_budget", "ipopt", self.tr.nlp, o)
