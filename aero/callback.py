@@ -15,7 +15,7 @@ How the lap OCP uses it (the *parameter route*)
 -----------------------------------------------
 The wing aero depends on the design only, not on the trajectory.  So the
 fixed-design lap NLP does not call the wrapped solver inside its graph: it is
-transcribed with :meth:`ExternalAeroModel.parameter_model` -- the wing values
+transcribed with :meth:`AeroModel.parameter_model` -- the wing values
 ``a = (CLA, CDA, x_CoP)`` themselves are the NLP parameters -- and
 ``LapOCP.solve(theta)`` calls the wrapped function **once** on the numeric
 design, solves the NLP at ``p = a(theta)`` and returns the design gradient by
@@ -60,19 +60,11 @@ from typing import Callable, Mapping
 import casadi as ca
 import numpy as np
 
-from .design import REAR_WING, DesignSpace, DesignVariable
-from .models import AeroModel
+from .design import REAR_WING, DesignSpace
+from .models import WING_OUTPUTS, AeroModel, WingOutputModel  # noqa: F401 (re-exported)
 from .surrogate import WingAero
 
 OUTPUT_NAMES = ("CLA", "CDA", "x_CoP")
-
-#: The wing values as an NLP parameter "design": wide bounds, these are outputs of a solver.
-WING_OUTPUTS = DesignSpace((
-    DesignVariable("CLA", "m^2", -1.0e3, 0.0, 1.0e3, "wing downforce coefficient x area"),
-    DesignVariable("CDA", "m^2", -1.0e3, 0.0, 1.0e3, "wing drag coefficient x area"),
-    DesignVariable("x_CoP", "-", -1.0e3, 0.45, 1.0e3, "wing centre of pressure"),
-))
-
 
 class ExternalAeroError(ValueError):
     """The wrapped solver returned something unusable (wrong shape, NaN/inf) or failed."""
@@ -111,26 +103,6 @@ class CallCounts:
         return CallCounts(**{f.name: getattr(self, f.name) - getattr(other, f.name) for f in fields(self)})
 
 
-class WingOutputModel(AeroModel):
-    """A symbolic model whose 'design' is the wing values ``a = (CLA, CDA, x_CoP)`` (identity).
-
-    The NLP parameter model of the parameter route: ``LapOCP`` with an external
-    model transcribes the lap over this 3-vector.  Standalone it is a lap OCP in
-    the wing values, ``LapOCP(track, ds, model=WingOutputModel()).solve(a)``,
-    with ``dT/da`` as its gradient and ``d2T/da2`` as its design Hessian.
-    """
-
-    symbolic = True
-    space = WING_OUTPUTS
-
-    def __init__(self, name: str = "wing-outputs"):
-        self.name = name
-        self.description = "the wing values (CLA, CDA, x_CoP) as NLP parameters"
-
-    def wing(self, a) -> WingAero:
-        return WingAero(CLA=a[0], CDA=a[1], x_CoP=a[2])
-
-
 def _design_text(space: DesignSpace, theta: np.ndarray) -> str:
     return ", ".join(f"{n}={x:.6g}" for n, x in zip(space.names, theta))
 
@@ -165,6 +137,7 @@ class ExternalAeroModel(AeroModel):
     """
 
     symbolic = False
+    parameter_route = True  # always: a Python function cannot sit in the NLP graph as expressions
 
     def __init__(self, function: Callable, jacobian: str | Callable = "fd", *, fd_step: float = 1e-4,
                  name: str = "external", space: DesignSpace = REAR_WING, description: str = "",
@@ -328,10 +301,6 @@ class ExternalAeroModel(AeroModel):
                 J[:, j] = s * (-3.0 * f0 + 4.0 * at(z + s * e) - at(z + 2 * s * e)) / (2 * h)
         return J / (sp.high - sp.low)[None, :]
 
-    def chain(self, theta, dT_da) -> np.ndarray:
-        """``J(theta)' dT/da``: a gradient in the wing values to one in the design."""
-        return self.jacobian(theta).T @ np.asarray(dT_da, float).reshape(3)
-
     # -- the AeroModel interface ----------------------------------------------
     def wing(self, theta) -> WingAero:
         """Numeric designs: one (cached) call; CasADi MX: the :class:`WingCallback` in the graph."""
@@ -355,13 +324,6 @@ class ExternalAeroModel(AeroModel):
         if self._callback is None:
             self._callback = WingCallback(self)
         return self._callback
-
-    def parameter_model(self) -> WingOutputModel:
-        """The symbolic model the lap NLP is transcribed with (the wing values as parameters)."""
-        if self._param_model is None:
-            # a name CasADi accepts for its functions (the base class builds wing_aero_<name>)
-            self._param_model = WingOutputModel(re.sub(r"[\W_]+", "_", self.name).strip("_") + "_outputs")
-        return self._param_model
 
 
 class WingCallback(ca.Callback):

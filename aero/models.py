@@ -9,13 +9,14 @@ return a ``casadi.Callback`` there.
 """
 from __future__ import annotations
 
+import re
 from typing import Callable
 
 import casadi as ca
 import numpy as np
 
 from .compose import CarAero, compose
-from .design import REAR_WING, DesignSpace
+from .design import REAR_WING, DesignSpace, DesignVariable
 from .surrogate import K_D_INCAR, K_L_INCAR, WingAero, seed_wing
 
 DEFAULT_LAP_MODEL = "seed-incar"
@@ -58,9 +59,84 @@ class AeroModel:
         self._ca_fun = f
         return f
 
+    # -- the parameter route ------------------------------------------------------
+    # For a fixed design the lap NLP needs only the wing's 3 values, not its graph: with the
+    # parameter route (``LapOCP(..., aero_route="parameters")``) the NLP takes a = (CLA, CDA,
+    # x_CoP) as its parameters, the model is evaluated once per solve on the numeric design,
+    # and the design gradient is the chain rule J(theta)' dT/da.  External solvers always take
+    # it; an expensive symbolic model (vlm) takes it by default (``parameter_route``), a cheap one
+    # keeps its expressions in the NLP.
+    parameter_route: bool = False
+
+    def outputs(self, theta) -> np.ndarray:
+        """``[CLA, CDA, x_CoP]`` at a (validated) numeric design."""
+        return self.evaluate(theta)
+
+    def jacobian(self, theta) -> np.ndarray:
+        """``d[CLA, CDA, x_CoP]/d theta`` (3 x n, physical units): CasADi AD of the symbolic model."""
+        f = getattr(self, "_ca_jac", None)
+        if f is None:
+            th = ca.SX.sym("theta", len(self.space))
+            f = self._ca_jac = ca.Function(f"{self.casadi_function().name()}_jac", [th],
+                                           [ca.jacobian(self.casadi_function()(th), th)])
+        return np.array(f(self.space.validate(theta))).reshape(3, len(self.space))
+
+    def chain(self, theta, dT_da) -> np.ndarray:
+        """``J(theta)' dT/da``: a gradient in the wing values to one in the design."""
+        return self.jacobian(theta).T @ np.asarray(dT_da, float).reshape(3)
+
+    def output_curvature(self, theta, weights) -> np.ndarray:
+        """``sum_i weights_i hess(a_i)(theta)`` (n x n): the second-order term of the chain rule
+        of a design Hessian.  Symbolic models only (CasADi AD, built on first use)."""
+        if not self.symbolic:
+            raise RuntimeError(f"aero model {self.name!r} has no second derivatives")
+        f = getattr(self, "_ca_curv", None)
+        if f is None:
+            th = ca.SX.sym("theta", len(self.space))
+            w = ca.SX.sym("w", 3)
+            f = self._ca_curv = ca.Function(f"{self.casadi_function().name()}_curv", [th, w],
+                                            [ca.hessian(ca.dot(w, self.casadi_function()(th)), th)[0]])
+        return np.array(f(self.space.validate(theta), np.asarray(weights, float).reshape(3)))
+
+    def parameter_model(self) -> "WingOutputModel":
+        """The symbolic model the lap NLP is transcribed with on the parameter route."""
+        pm = getattr(self, "_param_model", None)
+        if pm is None:
+            # a name CasADi accepts for its functions (the base class builds wing_aero_<name>)
+            pm = self._param_model = WingOutputModel(re.sub(r"[\W_]+", "_", self.name).strip("_") + "_outputs")
+        return pm
+
     def summary(self, theta) -> dict:
         cla, cda, xcop = self.evaluate(theta)
         return {"CLA": cla, "CDA": cda, "x_CoP": xcop, "L_over_D": cla / cda, "model": self.name}
+
+
+#: The wing values as an NLP parameter "design": wide bounds, these are outputs of a solver.
+WING_OUTPUTS = DesignSpace((
+    DesignVariable("CLA", "m^2", -1.0e3, 0.0, 1.0e3, "wing downforce coefficient x area"),
+    DesignVariable("CDA", "m^2", -1.0e3, 0.0, 1.0e3, "wing drag coefficient x area"),
+    DesignVariable("x_CoP", "-", -1.0e3, 0.45, 1.0e3, "wing centre of pressure"),
+))
+
+
+class WingOutputModel(AeroModel):
+    """A symbolic model whose 'design' is the wing values ``a = (CLA, CDA, x_CoP)`` (identity).
+
+    The NLP parameter model of the parameter route: ``LapOCP`` on that route
+    transcribes the lap over this 3-vector.  Standalone it is a lap OCP in
+    the wing values, ``LapOCP(track, ds, model=WingOutputModel()).solve(a)``,
+    with ``dT/da`` as its gradient and ``d2T/da2`` as its design Hessian.
+    """
+
+    symbolic = True
+    space = WING_OUTPUTS
+
+    def __init__(self, name: str = "wing-outputs"):
+        self.name = name
+        self.description = "the wing values (CLA, CDA, x_CoP) as NLP parameters"
+
+    def wing(self, a) -> WingAero:
+        return WingAero(CLA=a[0], CDA=a[1], x_CoP=a[2])
 
 
 class SeedModel(AeroModel):

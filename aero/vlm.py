@@ -112,7 +112,8 @@ class _Ops:
     def vec(self, items: Sequence[Any]):
         if self.ca:
             return ca.vertcat(*items)
-        return self.np.stack([self.np.asarray(i, dtype=float) for i in items])
+        # no float cast: complex designs carry the complex-step derivative (VLMModel.jacobian)
+        return self.np.stack([self.np.asarray(i) for i in items])
 
     def take(self, v, idx):
         """Gather entries of the vector ``v`` at the integer array ``idx`` (same shape)."""
@@ -737,11 +738,43 @@ class VLMModel(AeroModel):
 
     name = "vlm"
     symbolic = True
+    # a fixed-design lap NLP takes the wing values as parameters: the lattice graph (~90k
+    # operations, ~1 s to build, ~0.5 s more for its Jacobian) stays out of the NLP and is
+    # evaluated once per solve on numpy; the simultaneous NLP still inlines the expressions
+    parameter_route = True
     description = "multi-element vortex lattice (mainplane + 2 flaps) with ground images (aero/vlm.py)"
 
     def __init__(self, panelling: Panelling = DEFAULT_PANELLING, clearance: float | None = H_CLEARANCE):
         self.panelling = panelling
         self.clearance = clearance
+        self._jac_cache: tuple[bytes, np.ndarray] | None = None
+
+    def jacobian(self, theta) -> np.ndarray:
+        """``d[CLA, CDA, x_CoP]/d theta`` (3 x n) by the complex step on the numpy lattice.
+
+        ``Im f(theta + i h e_j) / h`` with h = 1e-30 per unit: exact to round-off (no
+        subtraction, so no step-size trade-off), because every operation of the
+        lattice is complex-analytic on the design (products, quotients, sqrt,
+        trigonometry and a dense linear solve; no abs or branches on the design).
+        n numpy evaluations, ~35 ms, against ~1.5 s to build the CasADi Jacobian
+        once; agreement with CasADi's AD to ~1e-13 is tested.  The last design's
+        Jacobian is cached.
+        """
+        theta = self.space.validate(theta)
+        key = theta.tobytes()
+        if self._jac_cache is not None and self._jac_cache[0] == key:
+            return self._jac_cache[1].copy()
+        n, h = theta.size, 1e-30
+        J = np.empty((3, n))
+        for j in range(n):
+            t = theta.astype(complex)
+            t[j] += 1j * h
+            w = self.wing(t)
+            J[:, j] = np.imag(np.array([w.CLA, w.CDA, w.x_CoP], dtype=complex)) / h
+        if not np.all(np.isfinite(J)):
+            raise FloatingPointError(f"vlm: non-finite complex-step Jacobian at the design {theta.tolist()}")
+        self._jac_cache = (key, J)
+        return J.copy()
 
     def wing(self, theta) -> WingAero:
         d = self.space.unpack(theta)

@@ -41,6 +41,7 @@ import casadi as ca
 import numpy as np
 
 from aero import DEFAULT_LAP_MODEL, AeroModel
+from aero.models import get_model
 
 from . import export_c
 from .export_c import PREFIX, CompilerError, compile_shared, compiler_command
@@ -146,10 +147,13 @@ class LibraryInfo:
 
 def build_library(ocp: LapOCP, cache_dir: str | Path | None = None, *, force: bool = False) -> LibraryInfo:
     """The shared library of ``ocp``'s NLP: from the cache, or generated and compiled into it."""
-    if getattr(ocp, "external", False):
+    if ocp.external:
         raise ValueError(
             f"compiled solve: aero model {ocp.model.name!r} is an external solver (a Python function); "
             "the compiled NLP is for symbolic aero models (seed, seed-incar, vlm)")
+    if ocp.parameter_route:
+        raise ValueError(f"compiled solve: needs aero_route='symbolic' (the wing's expressions in the NLP); "
+                         f"got the parameter route for aero model {ocp.model.name!r}")
     if not ocp.hand_derivatives:
         raise ValueError(
             f"compiled solve: needs the hand-built NLP derivatives (a symbolic aero model and a fixed "
@@ -203,6 +207,9 @@ class CompiledLapOCP(LapOCP):
     def __init__(self, track, ds: float = 2.0, model: str | AeroModel = DEFAULT_LAP_MODEL,
                  car: CarParams | None = None, *, cache_dir: str | Path | None = None,
                  fallback: bool = False, **kw):
+        model = get_model(model)
+        if model.symbolic:  # the compiled NLP carries the wing's expressions (vlm too)
+            kw.setdefault("aero_route", "symbolic")
         super().__init__(track, ds, model, car, **kw)
         t0 = time.perf_counter()
         self.compiled = False

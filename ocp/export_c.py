@@ -709,7 +709,7 @@ def export_c(out_dir: str | Path, track="synthetic-3100", ds: float = 2.0,
         from .solve import LapOCP
 
         trk = load_track("synthetic-3100" if track is None else track) if not hasattr(track, "kappa_at") else track
-        ocp = LapOCP(trk, ds, nlp_model, car)
+        ocp = LapOCP(trk, ds, nlp_model, car, aero_route="symbolic")  # theta (15) as the parameters
         if not ocp.hand_derivatives:
             raise ValueError(f"export_c: the NLP export needs a symbolic aero model, got {ocp.model.name!r}")
         info = nlp_sources(ocp.tr, ocp._derivs, out, space=ocp.space,

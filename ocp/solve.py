@@ -84,12 +84,20 @@ class LapOCP:
     Parameters: ``track`` (a :class:`tracks.Track`), ``ds`` grid step [m],
     ``model`` aero model name or instance, ``car`` parameters (default: the
     bundled F1-like car), ``free_design`` to make theta a decision variable.
+
+    ``aero_route`` says how the wing enters a fixed-design NLP: ``"symbolic"``
+    (the model's expressions of theta inside the NLP, theta the parameters),
+    ``"parameters"`` (the wing values a = (CLA, CDA, x_CoP) are the NLP
+    parameters; the model is evaluated once per solve and the design gradient is
+    ``J(theta)' dT/da``), or ``"auto"``: the model's ``parameter_route`` (external
+    solvers and the expensive ``vlm``), symbolic otherwise and always with
+    ``free_design``.  Both routes give the same lap and gradient (tested).
     """
 
     def __init__(self, track, ds: float = 2.0, model: str | AeroModel = DEFAULT_LAP_MODEL,
                  car: CarParams | None = None, *, free_design: bool = False,
                  ipopt: IpoptSettings | None = None, expand: bool = False,
-                 reg: tuple[float, float] = (1e-3, 0.0)):
+                 reg: tuple[float, float] = (1e-3, 0.0), aero_route: str = "auto"):
         t0 = time.perf_counter()
         self.track = track
         self.ds = ds
@@ -98,14 +106,22 @@ class LapOCP:
         self.car = car or default_car()
         self.free_design = free_design
         self.ipopt = ipopt or IpoptSettings()
-        # external solvers (aero/callback.py): the wing values are the NLP parameters, the
-        # wrapped solver is called once per solve on the numeric design (the parameter route)
-        self.external = hasattr(self.model, "parameter_model") and not self.model.symbolic
-        if self.external and free_design:
-            raise ValueError(f"aero model {self.model.name!r} is an external solver: the simultaneous "
-                             "(free-design) NLP needs its second derivatives; optimise the design with "
-                             "lap_optimal_outer or ocp.surrogate_tr.lap_optimal_trust_region instead")
-        nlp_model = self.model.parameter_model() if self.external else self.model
+        # external solvers (aero/callback.py) have no expressions: always the parameter route
+        self.external = not self.model.symbolic
+        if aero_route not in ("auto", "symbolic", "parameters"):
+            raise ValueError(f"aero_route must be 'auto', 'symbolic' or 'parameters', got {aero_route!r}")
+        if self.external and (free_design or aero_route == "symbolic"):
+            raise ValueError(f"aero model {self.model.name!r} is an external solver: "
+                             + ("the simultaneous (free-design) NLP needs its second derivatives; optimise "
+                                "the design with lap_optimal_outer or ocp.surrogate_tr.lap_optimal_trust_"
+                                "region instead" if free_design else
+                                "it has no expressions for the symbolic route; use aero_route='parameters'"))
+        if free_design and aero_route == "parameters":
+            raise ValueError("aero_route='parameters' is for fixed designs; the simultaneous (free-design) "
+                             "NLP has the design as variables and needs the symbolic route")
+        self.parameter_route = self.external or aero_route == "parameters" or (
+            aero_route == "auto" and not free_design and self.model.parameter_route)
+        nlp_model = self.model.parameter_model() if self.parameter_route else self.model
         self.tr = transcribe(track, ds, self.car, nlp_model, free_design=free_design, reg=reg)
         opts = {"ipopt": self.ipopt.options(), "print_time": False, "error_on_fail": False}
         self.hand_derivatives = nlp_model.symbolic
@@ -180,7 +196,7 @@ class LapOCP:
         if warm is True:
             warm = self._last
         args = dict(lbx=self.tr.lbx, ubx=self.tr.ubx, lbg=self.tr.lbg, ubg=self.tr.ubg)
-        p = self.model.outputs(theta) if self.external else theta  # the NLP parameter
+        p = self.model.outputs(theta) if self.parameter_route else theta  # the NLP parameter
         if not self.free_design:
             args["p"] = p
         if isinstance(warm, Warm):
@@ -223,7 +239,7 @@ class LapOCP:
             theta_opt = theta
             tg = time.perf_counter()
             grad = self._design_gradient(x, p, sol)
-            if self.external:  # chain rule through the wrapped solver's 3 x n Jacobian
+            if self.parameter_route:  # chain rule through the wing's 3 x n Jacobian
                 dT_da, grad = grad, self.model.chain(theta, grad)
             grad_wall = time.perf_counter() - tg
         res = self._result(x, theta_opt, grad, stats, wall, opts_warm)
@@ -232,9 +248,9 @@ class LapOCP:
         res.gradient_wall_s = grad_wall
         if not self.free_design:
             res.dJ_dtheta = -np.array(sol["lam_p"]).ravel() * self.tr.T_ref
-        if self.external:
+        if self.parameter_route:
             res.dT_da = dT_da  # dT/d(CLA, CDA, x_CoP) of the wing
-            res.dJ_da = res.dJ_dtheta  # the same for the NLP objective J (what output_hessian is of)
+            res.dJ_da = self._last_dJ_da = res.dJ_dtheta  # the same for the objective J (of output_hessian)
             res.dJ_dtheta = self.model.chain(theta, res.dJ_dtheta)
         return res
 
@@ -307,20 +323,26 @@ class LapOCP:
         the second-order share of the small regularisation, so it is exact up to
         that share (~0.1 %): enough for Newton steps on the design.
         """
-        if self.external:
-            raise RuntimeError(f"design_hessian: aero model {self.model.name!r} is an external solver "
-                               "without second derivatives, so d2T/dtheta2 is not available; "
-                               "output_hessian() gives the Hessian in the wing values (CLA, CDA, x_CoP)")
         if self.free_design or not self.hand_derivatives or self._last is None:
             raise RuntimeError("design_hessian needs a solved fixed-design OCP with symbolic aero")
+        if self.parameter_route:
+            if self.external:
+                raise RuntimeError(f"design_hessian: aero model {self.model.name!r} is an external solver "
+                                   "without second derivatives, so d2T/dtheta2 is not available; "
+                                   "output_hessian() gives the Hessian in the wing values (CLA, CDA, x_CoP)")
+            # chain rule: J' H_aa J + sum_i dJ/da_i hess(a_i), the wing's curvature from its AD
+            theta = self._last_theta
+            Jw = self.model.jacobian(theta)
+            return Jw.T @ self._reduced_hessian() @ Jw + self.model.output_curvature(theta, self._last_dJ_da)
         return self._reduced_hessian()
 
     def output_hessian(self) -> np.ndarray:
-        """External aero: the Hessian in the wing values a = (CLA, CDA, x_CoP) (3 x 3, s per unit^2)
-        at the last solution: the reduced Hessian of the NLP in its parameters, exact up to the
-        small regularisation's second-order share, as :meth:`design_hessian`."""
-        if not self.external or self._last is None:
-            raise RuntimeError("output_hessian needs a solved OCP with an external aero model")
+        """Parameter route: the Hessian in the wing values a = (CLA, CDA, x_CoP) (3 x 3, s per
+        unit^2) at the last solution: the reduced Hessian of the NLP in its parameters, exact up
+        to the small regularisation's second-order share, as :meth:`design_hessian`."""
+        if not self.parameter_route or self._last is None:
+            raise RuntimeError("output_hessian needs a solved OCP on the parameter route "
+                               "(an external or vlm aero model)")
         return self._reduced_hessian()
 
     def _reduced_hessian(self) -> np.ndarray:

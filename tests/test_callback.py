@@ -323,3 +323,32 @@ def test_trust_region_reaches_the_outer_loop_optimum_with_few_calls(s3100):
     dz = np.abs(SP.normalise(tr.theta) - SP.normalise(plain.theta))
     assert dz[sensitive].max() <= 1e-2, dict(zip(np.array(SP.names)[sensitive], dz[sensitive]))
     assert tr.lap <= plain.lap + 1e-5
+
+
+# -- the parameter route for symbolic models ----------------------------------------
+def test_parameter_route_of_a_symbolic_model_gives_the_symbolic_lap_gradient_and_hessian(s3100, symbolic):
+    """The same model with its wing values as the NLP parameters (aero_route='parameters'):
+    the same NLP, so the same lap, gradient and (chain-rule) design Hessian."""
+    ocp_s, ref = symbolic
+    ocp_p = LapOCP(s3100, ds=DS, model=SYM, ipopt=IPOPT, aero_route="parameters")
+    assert ocp_p.parameter_route and not ocp_p.external and not ocp_s.parameter_route
+    res = ocp_p.solve(DESIGN)
+    assert res.lap_time == pytest.approx(ref.lap_time, rel=1e-10)
+    assert _rel_grad_error(res.dT_dtheta, ref.dT_dtheta) < 1e-8
+    assert _rel_grad_error(res.dJ_dtheta, ref.dJ_dtheta) < 1e-8
+    H, H_ref = ocp_p.design_hessian(), ocp_s.design_hessian()
+    assert np.abs(H - H_ref).max() <= 1e-8 * np.abs(H_ref).max()
+    # the generic AD Jacobian of the base class is the surrogate's exact one
+    np.testing.assert_allclose(SYM.jacobian(DESIGN), seed_jacobian(DESIGN), rtol=1e-12, atol=1e-15)
+
+
+def test_aero_route_choices_and_refusals(s3100):
+    assert not LapOCP(s3100, ds=25.0, model=SYM).parameter_route  # cheap symbolic: expressions
+    with pytest.raises(ValueError, match="aero_route must be"):
+        LapOCP(s3100, ds=25.0, model=SYM, aero_route="callback")
+    with pytest.raises(ValueError, match="for fixed designs"):
+        LapOCP(s3100, ds=25.0, model=SYM, free_design=True, aero_route="parameters")
+    with pytest.raises(ValueError, match="no expressions for the symbolic route"):
+        LapOCP(s3100, ds=25.0, model=ExternalAeroModel(seed_numpy), aero_route="symbolic")
+    with pytest.raises(RuntimeError, match="parameter route"):
+        LapOCP(s3100, ds=25.0, model=SYM).output_hessian()

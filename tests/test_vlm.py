@@ -291,6 +291,39 @@ def test_casadi_jacobian_matches_central_differences(fun):
         np.testing.assert_allclose(Jc, Jf, rtol=1e-5, atol=1e-6 * float(scale.max()))
 
 
+def test_complex_step_jacobian_is_the_casadi_ad_jacobian(model, fun):
+    """VLMModel.jacobian (the complex step on numpy, what the parameter route uses) against
+    CasADi's AD of the symbolic lattice, at the baseline, the box corners and random designs."""
+    J = fun.jacobian()
+    rng = np.random.default_rng(3)
+    designs = [BASE, SP.low, SP.high] + [SP.low + rng.random(len(SP)) * (SP.high - SP.low) for _ in range(3)]
+    for th in designs:
+        Ja = np.array(J(th, 0))
+        Jc = VLMModel().jacobian(th)
+        assert np.abs(Jc - Ja).max() <= 1e-12 * np.abs(Ja).max()
+    assert model.jacobian(BASE) is not model.jacobian(BASE)  # the cache hands out copies
+
+
+def test_vlm_lap_on_both_aero_routes(model):
+    """``--aero vlm`` solves a fixed design on the parameter route (the wing values as NLP
+    parameters); the symbolic route (the lattice's expressions in the NLP) gives the same lap,
+    gradient and design Hessian."""
+    from ocp.solve import LapOCP
+    from tracks import load_track
+
+    trk = load_track("synthetic-3100")
+    th = SP.from_mapping({"wing_AoA_deg": 6.0, "flap2_deg": 16.0})
+    par = LapOCP(trk, ds=10.0, model=model)
+    sym = LapOCP(trk, ds=10.0, model=model, aero_route="symbolic")
+    assert par.parameter_route and not sym.parameter_route
+    rp, rs = par.solve(th), sym.solve(th)
+    assert rp.lap_time == pytest.approx(rs.lap_time, rel=1e-12)  # measured: identical
+    g = np.abs(rs.dT_dtheta).max()
+    assert np.abs(rp.dT_dtheta - rs.dT_dtheta).max() <= 1e-10 * g  # measured 2e-15
+    Hp, Hs = par.design_hessian(), sym.design_hessian()
+    assert np.abs(Hp - Hs).max() <= 1e-10 * np.abs(Hs).max()  # measured 7e-15
+
+
 def test_jax_backend_agrees():
     jax = pytest.importorskip("jax")
     jax.config.update("jax_enable_x64", True)
