@@ -253,7 +253,10 @@ def _box_newton_step(z, g, H, free, radius):
     scaled into the trust region.  Variables that the step would push through a
     bound are fixed at that bound and the step recomputed (a few passes); if the
     model still does not decrease, the projected steepest-descent (Cauchy) step
-    is taken instead.
+    is taken instead.  The returned step keeps ``z + p`` in the box and never
+    predicts an increase of the quadratic model: a step clipped at the box is
+    shortened along its own direction to the model's minimum there (the box is
+    convex, so every shorter step stays inside).
     """
     n = z.size
     free = free.copy()
@@ -283,7 +286,15 @@ def _box_newton_step(z, g, H, free, radius):
     t = radius / max(np.linalg.norm(d), 1e-300)
     if curv > 0:
         t = min(t, (d @ d) / curv)
-    return np.clip(z + t * d, 0.0, 1.0) - z
+    p = np.clip(z + t * d, 0.0, 1.0) - z
+    # clipping changes the direction: the model along p is s g.p + s^2/2 p.H.p with g.p <= 0
+    # (clipping keeps every component's sign), so its minimum over s in (0, 1] is a decrease
+    gp, pHp = g @ p, p @ H @ p
+    if gp >= 0.0:
+        return np.zeros(n)  # no descent direction inside the box (a KKT point of the model)
+    if pHp > 0.0 and -(gp + 0.5 * pHp) <= 0.0:
+        p = p * (-gp / pHp)
+    return p
 
 
 def lap_optimal_simultaneous(track, ds: float, model: str | AeroModel, theta0=None, car=None,

@@ -311,10 +311,9 @@ def lap_optimal_trust_region(ocp: LapOCP, theta0=None, *, radius: float = 0.25, 
             def accept(tok):
                 state["warm"] = tok["warm"]
 
-            # min_gain=-inf: never stop on the step's own prediction.  With the rank-deficient,
-            # indefinite Hessian of T(m(z)) the projected step of _box_newton_step can predict an
-            # increase (its Cauchy fallback is clipped at the box), which that test would take
-            # for convergence at the centre; a rejected trial shrinks the inner radius instead.
+            # min_gain=-inf: never stop on the step's own prediction.  The Hessian of T(m(z)) is
+            # rank-deficient and indefinite, so projected steps predict tiny gains far from the
+            # model's minimum; the cheap inner loop stops on gtol / xtol instead.
             # gtol in the inner coordinates u = (z - lo) / w: a projected gradient below gtol / 10
             # per unit of z, for the narrowest variable
             inner = trust_region_newton(evaluate, u0, accept=accept, max_evals=inner_max_solves,

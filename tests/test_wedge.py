@@ -127,3 +127,30 @@ def test_the_finding_with_the_vortex_lattice_model(tmp_path):
     assert w["lap_opt"]["L_over_D"] < w["ld_max"]["L_over_D"]
     assert s["lap_opt"] < s["lap_ld_opt"] - 5.0
     assert s["lap_ld_opt"] > s["lap_init"]
+
+
+def test_box_newton_step_stays_in_the_box_and_never_predicts_an_increase():
+    """The step of the design Newton loops (wedge, season, external trust region): for random
+    indefinite Hessians, gradients and points on and inside the box, z + p stays in [0, 1]^n and
+    the quadratic model decreases whenever the projected gradient is not zero."""
+    from ocp.optimise import _box_newton_step, projected_gradient
+
+    rng = np.random.default_rng(5)
+    worst = np.inf
+    for _ in range(3000):
+        n = int(rng.integers(2, 8))
+        A = rng.normal(size=(n, n))
+        H = A @ A.T * rng.uniform(0.1, 10) + np.diag(rng.normal(scale=3.0, size=n))  # often indefinite
+        g = rng.normal(size=n) * rng.uniform(1e-3, 1.0)
+        z = rng.uniform(0, 1, n)
+        z[rng.random(n) < 0.3] = 0.0
+        z[rng.random(n) < 0.3] = 1.0
+        z = np.clip(z + rng.uniform(-0.02, 0.02, n) * (rng.random(n) < 0.3), 0.0, 1.0)
+        pg = projected_gradient(z, g)
+        p = _box_newton_step(z, g, H, pg != 0.0, radius=float(rng.uniform(0.05, 2.0)))
+        assert np.all(z + p >= -1e-12) and np.all(z + p <= 1 + 1e-12)
+        pred = -(g @ p + 0.5 * p @ H @ p)
+        if np.abs(pg).max() > 0:
+            worst = min(worst, pred)
+            assert pred > 0.0
+    assert worst > 0.0
