@@ -14,6 +14,7 @@ a study writes as it goes, so an interrupted run keeps what it computed.
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -180,6 +181,9 @@ def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: 
 
     accepted = {"warm": None}  # trials start from the accepted iterate's solution, not the last trial's
 
+    def value(res):
+        return res.lap_time if objective == "lap" else res.objective
+
     def evaluate(z):
         theta = sp.denormalise(np.clip(z, 0.0, 1.0))
         try:
@@ -192,47 +196,27 @@ def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: 
         if on_solve is not None:
             on_solve(hist)
         g = res.dT_dtheta if objective == "lap" else res.dJ_dtheta
-        return res, g * D, H
+        return value(res), g * D, H, res
 
-    def value(res):
-        return res.lap_time if objective == "lap" else res.objective
+    def accept(res):
+        accepted["warm"] = res._warm
 
-    z = sp.normalise(theta0)
-    res, g, H = evaluate(z)
-    accepted["warm"] = res._warm
-    best = res
-    message = "maximum number of solves reached"
-    while len(hist) < max_solves:
-        pg = projected_gradient(z, g)
+    def report(info):
         if progress:
-            print(f"  solve {len(hist):3d}: lap {res.lap_time:.5f} s  "
-                  f"{'' if objective == 'lap' else f'J {res.objective:.5f} s  '}|proj dT/dz| {np.abs(pg).max():.2e} s  "
-                  f"radius {radius:.3f}  ({res.iterations} it, {hist.wall[-1]:.1f} s elapsed)",
-                  file=sys.stderr, flush=True)
-        if np.abs(pg).max() < gtol:
-            message = f"projected gradient below {gtol:g} s per design range"
-            break
-        step = _box_newton_step(z, g, H, pg != 0.0, radius)
-        z_new = np.clip(z + step, 0.0, 1.0)
-        step = z_new - z
-        pred = -(g @ step + 0.5 * step @ H @ step)
-        if np.linalg.norm(step) < 1e-10:
-            message = "step below 1e-10 (converged to the solver's accuracy)"
-            break
-        if pred <= min_gain_s and np.linalg.norm(step) < 0.99 * radius:
-            message = f"full Newton step predicts less than {min_gain_s:g} s"
-            break
-        res_new, g_new, H_new = evaluate(z_new)
-        rho = (value(res) - value(res_new)) / pred
-        if rho > 0.1:
-            z, res, g, H = z_new, res_new, g_new, H_new
-            accepted["warm"] = res._warm
-            if value(res) < value(best):
-                best = res
-            if rho > 0.75 and np.linalg.norm(step) > 0.8 * radius:
-                radius = min(2.0 * radius, 2.0)
-        else:
-            radius = 0.25 * np.linalg.norm(step)
+            res = info["token"]
+            what = "start" if info["n_evals"] == 1 else ("accepted" if info["accepted"] else "rejected")
+            print(f"  solve {len(hist) - 1:3d}: lap {res.lap_time:.5f} s  "
+                  f"{'' if objective == 'lap' else f'J {res.objective:.5f} s  '}|proj dT/dz| "
+                  f"{info['pgrad_max']:.2e} s  radius {info['radius']:.3f}  {what}  "
+                  f"({res.iterations} it, {hist.wall[-1]:.1f} s elapsed)", file=sys.stderr, flush=True)
+
+    nr = trust_region_newton(evaluate, sp.normalise(theta0), accept=accept, on_eval=report,
+                             max_evals=max(1, max_solves - len(hist)), gtol=gtol, radius=radius,
+                             min_gain=min_gain_s, xtol=0.0)
+    best = nr.token
+    message = nr.message.replace(" per design range", " s per design range").replace(
+        f"predicts less than {min_gain_s:g}", f"predicts less than {min_gain_s:g} s").replace(
+        "maximum number of evaluations", "maximum number of solves")
     return OuterResult(theta=best.design, lap=best.lap_time, result=best, history=hist,
                        n_solves=len(hist), wall_s=time.perf_counter() - t0, message=message)
 
@@ -295,6 +279,96 @@ def _box_newton_step(z, g, H, free, radius):
     if pHp > 0.0 and -(gp + 0.5 * pHp) <= 0.0:
         p = p * (-gp / pHp)
     return p
+
+
+@dataclass
+class NewtonResult:
+    z: np.ndarray
+    value: float
+    token: object  # the evaluate() token of the best (= last accepted) iterate
+    n_evals: int
+    message: str
+
+
+def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = None, max_evals: int = 25,
+                        gtol: float = 1e-4, radius: float = 0.5, min_gain: float = 1e-5,
+                        xtol: float = 1e-4, on_eval: Callable | None = None,
+                        error: type[Exception] = RuntimeError) -> NewtonResult:
+    """Projected trust-region Newton on [0, 1]^n for any objective: the loop of
+    :func:`lap_optimal_newton`, of the season and of the external trust region.
+
+    ``evaluate(z) -> (value, grad, hess, token)``; a non-finite ``value`` marks a
+    failed evaluation (a trial there is rejected and the radius shrunk; at
+    ``z0`` it is an error).  ``accept(token)`` is called whenever an iterate
+    is accepted (``z0`` first), so the caller can warm-start the next trials
+    from it.  ``on_eval(info)`` is called after each evaluation and its
+    accept/reject decision with a dict ``z, value, grad, token, accepted, rho,
+    radius, pgrad_max, n_evals``.  Stops like ``lap_optimal_newton``: projected
+    gradient (max norm) below ``gtol``, a step below 1e-10, a full Newton step
+    predicting less than ``min_gain``, or ``max_evals`` evaluations; and also
+    when rejections have shrunk the trust radius below ``xtol`` (0 disables
+    it; ``lap_optimal_newton`` does): the quadratic model then no longer
+    predicts the solver's values even over tiny steps (measured on a 4-track
+    season: 13 of 25 evaluations spent at radius < 1e-3 for 0.1 ms of weighted
+    lap), which is convergence to the solver's accuracy.  A model that
+    predicts no decrease never accepts a step (``_box_newton_step`` returns a
+    descent step, so this guards only against a failed evaluation).  A failed
+    evaluation at ``z0`` raises ``error``.
+    """
+    z = np.asarray(z0, float).copy()
+    n_evals = 0
+
+    def call(zz):
+        nonlocal n_evals
+        n_evals += 1
+        v, g, H, tok = evaluate(zz)
+        return float(v), np.asarray(g, float), np.asarray(H, float), tok
+
+    def report(zz, v, g, tok, accepted, rho, pg):
+        if on_eval is not None:
+            on_eval({"z": zz, "value": v, "grad": g, "token": tok, "accepted": accepted, "rho": rho,
+                     "radius": radius, "pgrad_max": float(np.abs(pg).max()) if pg is not None else float("nan"),
+                     "n_evals": n_evals})
+
+    v, g, H, tok = call(z)
+    if not math.isfinite(v):
+        raise error(f"the objective could not be evaluated at the starting point ({tok})")
+    if accept is not None:
+        accept(tok)
+    report(z, v, g, tok, True, float("nan"), projected_gradient(z, g))
+    message = "maximum number of evaluations reached"
+    while n_evals < max_evals:
+        pg = projected_gradient(z, g)
+        if np.abs(pg).max() < gtol:
+            message = f"projected gradient below {gtol:g} per design range"
+            break
+        if radius < xtol:
+            message = f"trust radius below {xtol:g} of the design range (converged to the solver's accuracy)"
+            break
+        step = _box_newton_step(z, g, H, pg != 0.0, radius)
+        z_new = np.clip(z + step, 0.0, 1.0)
+        step = z_new - z
+        pred = -(g @ step + 0.5 * step @ H @ step)
+        if np.linalg.norm(step) < 1e-10:
+            message = "step below 1e-10 (converged to the solver's accuracy)"
+            break
+        if pred <= min_gain and np.linalg.norm(step) < 0.99 * radius:
+            message = f"full Newton step predicts less than {min_gain:g}"
+            break
+        v_new, g_new, H_new, tok_new = call(z_new)
+        # a model that predicts no decrease (pred <= 0) cannot accept a step
+        rho = (v - v_new) / pred if (pred > 0 and math.isfinite(v_new)) else -math.inf
+        accepted = rho > 0.1
+        if accepted:
+            z, v, g, H, tok = z_new, v_new, g_new, H_new, tok_new
+            if accept is not None:
+                accept(tok)
+            if rho > 0.75 and np.linalg.norm(step) > 0.8 * radius:
+                radius = min(2.0 * radius, 2.0)
+        else:
+            radius = 0.25 * np.linalg.norm(step)
+        report(z_new, v_new, g_new, tok_new, accepted, rho, projected_gradient(z_new, g_new) if math.isfinite(v_new) else None)
+    return NewtonResult(z=z, value=v, token=tok, n_evals=n_evals, message=message)
 
 
 def lap_optimal_simultaneous(track, ds: float, model: str | AeroModel, theta0=None, car=None,

@@ -11,9 +11,8 @@ objective is in seconds of one "average" lap and the optimiser's tolerances
 changes nothing.  Its gradient and Hessian are the weighted sums of the
 per-track multiplier gradients ``dT_i*/dtheta`` and reduced Hessians
 (:meth:`LapOCP.design_hessian`), and the optimiser is the projected
-trust-region Newton method of :func:`ocp.optimise.lap_optimal_newton` (the
-same step, :func:`ocp.optimise._box_newton_step`, and the same constants) in a
-generic form, :func:`trust_region_newton`, that takes any
+trust-region Newton method of :func:`ocp.optimise.lap_optimal_newton`: the
+same loop, :func:`ocp.optimise.trust_region_newton`, which takes any
 ``evaluate(z) -> (value, grad_z, hess_z, token)``.
 
 Per-track solves run in parallel.  Every trial is warm-started from the
@@ -69,7 +68,8 @@ import numpy as np
 
 from aero import DEFAULT_LAP_MODEL, AeroModel, get_model
 
-from .optimise import _box_newton_step, lap_optimal_newton, projected_gradient
+from .optimise import NewtonResult, lap_optimal_newton, projected_gradient  # noqa: F401 (re-exported)
+from .optimise import trust_region_newton as _trust_region_newton
 from .solve import LapOCP, SolveError
 
 #: environment of the worker processes: one thread per numerical library
@@ -594,94 +594,10 @@ def make_backend(jobs, backend: str | None = None, *, scheduler=None, n_workers:
     return SerialBackend(jobs, placement=placement or "pinned")
 
 
-# -- the optimiser --------------------------------------------------------------
-@dataclass
-class NewtonResult:
-    z: np.ndarray
-    value: float
-    token: object  # the evaluate() token of the best (= last accepted) iterate
-    n_evals: int
-    message: str
-
-
-def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = None, max_evals: int = 25,
-                        gtol: float = 1e-4, radius: float = 0.5, min_gain: float = 1e-5,
-                        xtol: float = 1e-4, on_eval: Callable | None = None) -> NewtonResult:
-    """Projected trust-region Newton on [0, 1]^n: the loop of :func:`~ocp.optimise.lap_optimal_newton`
-    for any objective.
-
-    ``evaluate(z) -> (value, grad, hess, token)``; a non-finite ``value`` marks a
-    failed evaluation (a trial there is rejected and the radius shrunk; at
-    ``z0`` it is an error).  ``accept(token)`` is called whenever an iterate
-    is accepted (``z0`` first), so the caller can warm-start the next trials
-    from it.  ``on_eval(info)`` is called after each evaluation and its
-    accept/reject decision with a dict ``z, value, grad, token, accepted, rho,
-    radius, pgrad_max, n_evals``.  Stops like ``lap_optimal_newton``: projected
-    gradient (max norm) below ``gtol``, a step below 1e-10, a full Newton step
-    predicting less than ``min_gain``, or ``max_evals`` evaluations; and also
-    (not in ``lap_optimal_newton``) when rejections have shrunk the trust
-    radius below ``xtol``: the quadratic model then no longer predicts the
-    solver's values even over tiny steps (measured on a 4-track season: 13 of
-    25 evaluations spent at radius < 1e-3 for 0.1 ms of weighted lap), which
-    is convergence to the solver's accuracy.  A model that predicts no
-    decrease never accepts a step (``lap_optimal_newton`` would accept a
-    predicted-increase step whose value went up; it never happens there
-    because ``_box_newton_step`` returns a descent step).
-    """
-    z = np.asarray(z0, float).copy()
-    n_evals = 0
-
-    def call(zz):
-        nonlocal n_evals
-        n_evals += 1
-        v, g, H, tok = evaluate(zz)
-        return float(v), np.asarray(g, float), np.asarray(H, float), tok
-
-    def report(zz, v, g, tok, accepted, rho, pg):
-        if on_eval is not None:
-            on_eval({"z": zz, "value": v, "grad": g, "token": tok, "accepted": accepted, "rho": rho,
-                     "radius": radius, "pgrad_max": float(np.abs(pg).max()) if pg is not None else float("nan"),
-                     "n_evals": n_evals})
-
-    v, g, H, tok = call(z)
-    if not math.isfinite(v):
-        raise SeasonError(f"the objective could not be evaluated at the starting point ({tok})")
-    if accept is not None:
-        accept(tok)
-    report(z, v, g, tok, True, float("nan"), projected_gradient(z, g))
-    message = "maximum number of evaluations reached"
-    while n_evals < max_evals:
-        pg = projected_gradient(z, g)
-        if np.abs(pg).max() < gtol:
-            message = f"projected gradient below {gtol:g} per design range"
-            break
-        if radius < xtol:
-            message = f"trust radius below {xtol:g} of the design range (converged to the solver's accuracy)"
-            break
-        step = _box_newton_step(z, g, H, pg != 0.0, radius)
-        z_new = np.clip(z + step, 0.0, 1.0)
-        step = z_new - z
-        pred = -(g @ step + 0.5 * step @ H @ step)
-        if np.linalg.norm(step) < 1e-10:
-            message = "step below 1e-10 (converged to the solver's accuracy)"
-            break
-        if pred <= min_gain and np.linalg.norm(step) < 0.99 * radius:
-            message = f"full Newton step predicts less than {min_gain:g}"
-            break
-        v_new, g_new, H_new, tok_new = call(z_new)
-        # a model that predicts no decrease (pred <= 0) cannot accept a step
-        rho = (v - v_new) / pred if (pred > 0 and math.isfinite(v_new)) else -math.inf
-        accepted = rho > 0.1
-        if accepted:
-            z, v, g, H, tok = z_new, v_new, g_new, H_new, tok_new
-            if accept is not None:
-                accept(tok)
-            if rho > 0.75 and np.linalg.norm(step) > 0.8 * radius:
-                radius = min(2.0 * radius, 2.0)
-        else:
-            radius = 0.25 * np.linalg.norm(step)
-        report(z_new, v_new, g_new, tok_new, accepted, rho, projected_gradient(z_new, g_new) if math.isfinite(v_new) else None)
-    return NewtonResult(z=z, value=v, token=tok, n_evals=n_evals, message=message)
+def trust_region_newton(evaluate: Callable, z0, **kw) -> NewtonResult:
+    """:func:`ocp.optimise.trust_region_newton`, raising :class:`SeasonError` at a failed start."""
+    kw.setdefault("error", SeasonError)
+    return _trust_region_newton(evaluate, z0, **kw)
 
 
 # -- the season -----------------------------------------------------------------

@@ -71,8 +71,7 @@ import numpy as np
 
 from aero.callback import CallCounts, ExternalAeroModel
 
-from .optimise import projected_gradient
-from .season import trust_region_newton
+from .optimise import projected_gradient, trust_region_newton
 from .solve import LapOCP, SolveError
 
 
