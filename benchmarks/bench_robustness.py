@@ -14,7 +14,7 @@ solve includes the initial guess (``LapOCP.solve`` builds it) but not the NLP
 construction, which is reported separately.
 
     python benchmarks/bench_robustness.py [--skip-sweep] [--skip-tracks] [--skip-targets]
-        [--sweep-ds 2] [--tracks-ds 3] [--designs 32] [--ipopt '{"option": value}']
+        [--sweep-ds 2] [--tracks-ds 3] [--designs 32] [--ipopt '{"option": value}'] [--reg 1e-3,1e-6]
 
 ``--ipopt`` adds Ipopt options (JSON) on top of the product's defaults, to
 compare settings in one run.
@@ -41,10 +41,11 @@ SHARED = ROOT.parent / "shared" / "tracks"
 
 
 IPOPT_EXTRA: dict = {}
+OCP_KW: dict = {}  # e.g. the regularisation weights (--reg)
 
 
 def make_ocp(track, ds) -> LapOCP:
-    return LapOCP(track, ds=ds, ipopt=IpoptSettings(extra=dict(IPOPT_EXTRA)))
+    return LapOCP(track, ds=ds, ipopt=IpoptSettings(extra=dict(IPOPT_EXTRA)), **OCP_KW)
 
 
 def timed_solve(ocp: LapOCP, theta=None, warm=None) -> dict:
@@ -137,8 +138,13 @@ def main(argv=None):
     ap.add_argument("--tracks-ds", type=float, default=3.0)
     ap.add_argument("--designs", type=int, default=32)
     ap.add_argument("--ipopt", default="{}", help="extra Ipopt options as JSON")
+    ap.add_argument("--reg", default=None, help="control-rate regularisation weights 'steer,Fx' "
+                    "(default: LapOCP's)")
     a = ap.parse_args(argv)
     IPOPT_EXTRA.update(json.loads(a.ipopt))
+    if a.reg is not None:
+        OCP_KW["reg"] = tuple(float(v) for v in a.reg.split(","))
+        print(f"regularisation weights (steer rate, Fx rate): {OCP_KW['reg']}")
     print(f"Ipopt options: {IpoptSettings(extra=IPOPT_EXTRA).options()}")
     if not a.skip_targets:
         targets()

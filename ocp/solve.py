@@ -23,7 +23,7 @@ from .derivatives import nlp_derivative_functions
 from .qss import qss_lap
 from .sensitivity import RegularisationSensitivity
 from .results import LapResult
-from .transcription import U_SCALE, X_SCALE, node_outputs, transcribe
+from .transcription import DEFAULT_REG, U_SCALE, X_SCALE, node_outputs, transcribe
 
 OK_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
@@ -97,7 +97,7 @@ class LapOCP:
     def __init__(self, track, ds: float = 2.0, model: str | AeroModel = DEFAULT_LAP_MODEL,
                  car: CarParams | None = None, *, free_design: bool = False,
                  ipopt: IpoptSettings | None = None, expand: bool = False,
-                 reg: tuple[float, float] = (1e-3, 0.0), aero_route: str = "auto"):
+                 reg: tuple[float, float] = DEFAULT_REG, aero_route: str = "auto"):
         t0 = time.perf_counter()
         self.track = track
         self.ds = ds

@@ -40,6 +40,20 @@ U_SCALE = np.array([0.1, 1.0e4])
 PATH_NAMES = ("ellipse_front", "ellipse_rear", "power")
 
 
+#: Weights of the control-rate regularisation R = r_steer sum (d delta_s)^2 + r_Fx sum (d Fx_s)^2
+#: on the scaled control differences between nodes.  The steer term (1e-3, ~0.1 % of the
+#: objective) keeps the steering smooth.  The Fx term is small (1e-5).  A minimum-time lap
+#: drives the longitudinal force bang-bang (full power, full braking); without the term the
+#: nodes where it switches are degenerate (a constraint active with a vanishing multiplier),
+#: the KKT matrix at the optimum has near-null modes of Fx at single nodes (eigenvalues
+#: ~1e-7), and a warm-started re-solve after a ~1 % design change wandered for 17-27 Ipopt
+#: iterations.  With it: 3-7 (synthetic-3100, ds 2).  1e-6 already gave 4-5 iterations but left
+#: T*(theta) curved at the 1e-3 scale of the design (central differences of the lap time off
+#: the multiplier gradient by 8e-4 at a step of 1e-3 of the range; 8e-9 at 1e-5).  Its cost:
+#: +4.3 ms of lap time on synthetic-3100 (8e-5 relative, far below the discretisation error).
+DEFAULT_REG = (1e-3, 1e-5)
+
+
 def node_function(car: CarParams) -> ca.Function:
     """One node: ``(x[5], u[2], kappa, aero[3]) -> (dx/ds[5], path[3], dt/ds)``.
 
@@ -126,7 +140,7 @@ class Transcription:
 
 def transcribe(track, ds: float, car: CarParams, model: AeroModel, *,
                free_design: bool = False, T_ref: float = 60.0,
-               reg: tuple[float, float] = (1e-3, 0.0)) -> Transcription:
+               reg: tuple[float, float] = DEFAULT_REG) -> Transcription:
     """Build the NLP on a uniform grid of spacing about ``ds`` [m] (dividing the lap exactly)."""
     L = float(track.length)
     N = max(int(round(L / ds)), 20)
