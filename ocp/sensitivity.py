@@ -33,6 +33,19 @@ def _csc(M) -> sps.csc_matrix:
     return sps.csc_matrix((np.array(M.nonzeros()), row, colind), shape=M.shape)
 
 
+class _Permuted:
+    """``solve`` of K through the LU of ``K[order][:, order]``."""
+
+    def __init__(self, lu, order: np.ndarray):
+        self._lu, self._order = lu, order
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        b = np.asarray(b, float)
+        y = np.empty_like(b)
+        y[self._order] = self._lu.solve(b[self._order])
+        return y
+
+
 class RegularisationSensitivity:
     """Builds (once per NLP) the pieces of the adjoint solve for ``dR*/dp``."""
 
@@ -56,7 +69,7 @@ class RegularisationSensitivity:
                 g[row] = 2 * r * (2 * u - np.roll(u, 1) - np.roll(u, -1))
         return g.ravel(order="F")
 
-    def _kkt(self, x, p, lam_g, lam_x):
+    def kkt_matrix(self, x, p, lam_g, lam_x) -> sps.csc_matrix:
         """The primal-dual KKT matrix at the final interior-point iterate, as sIPOPT uses it.
 
         Bounds enter as ``Sigma_x = |lam_x| / distance to the bound`` on the Hessian
@@ -76,8 +89,20 @@ class RegularisationSensitivity:
         eq = tr.lbg == tr.ubg
         dist_g = np.where(lam_g < 0, g - tr.lbg, tr.ubg - g)
         inv_sig_g = np.where(eq, 0.0, np.maximum(dist_g, 0.0) / np.maximum(np.abs(lam_g), tiny))
-        K = sps.bmat([[H + sps.diags(sig_x), Jg.T], [Jg, sps.diags(-inv_sig_g)]], format="csc")
-        return spla.splu(K)
+        return sps.bmat([[H + sps.diags(sig_x), Jg.T], [Jg, sps.diags(-inv_sig_g)]], format="csc")
+
+    def _kkt(self, x, p, lam_g, lam_x):
+        """The factorised :meth:`kkt_matrix` (an object with ``solve``)."""
+        K = self.kkt_matrix(x, p, lam_g, lam_x)
+        N = self.tr.N
+        if K.shape[0] != 15 * N or x.size != 7 * N:
+            return spla.splu(K)
+        # node by node (7 variables, then the node's 5 defects and 3 path rows): a banded
+        # matrix with the periodic corner, which SuperLU factorises in this order faster than
+        # after its own column ordering (measured 42 against 58 ms at 1550 nodes)
+        order = np.concatenate([np.arange(7 * N).reshape(N, 7), 7 * N + np.arange(8 * N).reshape(N, 8)],
+                               axis=1).ravel()
+        return _Permuted(spla.splu(K[order][:, order].tocsc(), permc_spec="NATURAL"), order)
 
     def analyse(self, x, p, lam_g, lam_x, hessian: bool = False):
         """``(dR*/dp, d2J*/dp2 or None)`` from one factorisation of the KKT matrix.

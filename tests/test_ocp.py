@@ -105,6 +105,27 @@ def test_multiplier_gradient_matches_finite_differences(coarse):
     ocp.solve(r.design)  # leave the fixture's OCP as it was
 
 
+def test_node_ordered_kkt_solve_equals_superlu_on_the_matrix(coarse):
+    """The sensitivity's KKT solve (SuperLU of the node-interleaved matrix) against SuperLU of
+    the KKT matrix itself, for one right-hand side and a block of them."""
+    import scipy.sparse.linalg as spla
+
+    from ocp.sensitivity import RegularisationSensitivity
+
+    ocp, r = coarse
+    last = ocp._last
+    sens = RegularisationSensitivity(ocp.tr, ocp._derivs)
+    args = (last.x, r.design, last.lam_g, last.lam_x)
+    K = sens.kkt_matrix(*args)
+    fast, ref = sens._kkt(*args), spla.splu(K)
+    assert type(fast).__name__ == "_Permuted"
+    rng = np.random.default_rng(2)
+    for b in (rng.standard_normal(K.shape[0]), rng.standard_normal((K.shape[0], 4))):
+        y, y0 = fast.solve(b), ref.solve(b)
+        assert np.abs(y - y0).max() <= 1e-9 * np.abs(y0).max()
+        assert np.abs(K @ y - b).max() <= 1e-9 * np.abs(b).max()
+
+
 @pytest.mark.slow
 def test_multiplier_gradient_every_entry_synthetic(s3100):
     ocp = LapOCP(s3100, ds=2.0, ipopt=IpoptSettings(tol=1e-11))
