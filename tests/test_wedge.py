@@ -117,7 +117,7 @@ def test_the_finding_reverses_on_the_high_speed_circuit(tmp_path):
 @pytest.mark.slow
 def test_the_finding_with_the_vortex_lattice_model(tmp_path):
     """The wedge with ``--aero vlm`` (issue: higher-fidelity aero). Measured at ds=2: baseline
-    53.455 s, L/D-max wing 55.898 s (L/D 18.7, CLA 0.29), lap-optimal wing 45.454 s (CLA 3.34,
+    53.459 s, L/D-max wing 55.902 s (L/D 18.7, CLA 0.29), lap-optimal wing 45.459 s (CLA 3.34,
     CDA 0.95, L/D 3.5; every variable at a bound: the lattice has no stall either), 10.4 s faster
     than the L/D-max wing. Unlike seed-incar, the L/D-max vlm wing is slower than the baseline."""
     s = run_wedge("synthetic-3100", tmp_path, ds=8.0, model="vlm", animation=False)
