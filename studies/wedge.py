@@ -38,6 +38,11 @@ def run_wedge(track_spec: str, out_dir: str | Path, *, ds: float = 2.0, model: s
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     model = get_model(model)
+    if not model.symbolic:  # refuse before any solve, not after pass A
+        raise ValueError(
+            f"wedge: aero model {model.name!r} is an external solver without second derivatives, and the "
+            "wedge's outer loop is a Newton method on the design Hessian; optimise an external wing with "
+            "ocp.surrogate_tr.lap_optimal_trust_region (see docs/external_solver.md)")
     sp = model.space
     track = load_track(track_spec)
     log(f"wedge: {track.name} ({track.length:.0f} m), ds {ds} m, aero {model.name}")

@@ -154,3 +154,17 @@ def test_box_newton_step_stays_in_the_box_and_never_predicts_an_increase():
             worst = min(worst, pred)
             assert pred > 0.0
     assert worst > 0.0
+
+
+def test_the_wedge_refuses_an_external_solver_before_any_solve(tmp_path):
+    from aero import ExternalAeroModel
+
+    calls = []
+
+    def wing(theta):
+        calls.append(theta)
+        return get_model("seed-incar").evaluate(theta)
+
+    with pytest.raises(ValueError, match="external solver without second derivatives.*lap_optimal_trust_region"):
+        run_wedge("synthetic-3100", tmp_path, ds=20.0, model=ExternalAeroModel(wing, name="ext"), animation=False)
+    assert calls == []  # refused up front, not after pass A
