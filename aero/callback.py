@@ -180,6 +180,19 @@ class ExternalAeroModel(AeroModel):
         if len(store) > self.cache_size:
             store.popitem(last=False)
 
+    def _timed(self, fun: Callable, theta: np.ndarray, what: str, time_field: str, count_field: str):
+        """``fun(copy of theta)``, timed into and counted in ``self.calls``; a failure names the design
+        (``what`` continues the message after the model's name)."""
+        t0 = time.perf_counter()
+        try:
+            return fun(theta.copy())
+        except Exception as exc:
+            raise ExternalAeroError(f"external aero model {self.name!r}{what} at the design "
+                                    f"{_design_text(self.space, theta)}: {type(exc).__name__}: {exc}") from exc
+        finally:
+            setattr(self.calls, time_field, getattr(self.calls, time_field) + time.perf_counter() - t0)
+            setattr(self.calls, count_field, getattr(self.calls, count_field) + 1)
+
     def _call(self, theta: np.ndarray, kind: str) -> np.ndarray:
         key = theta.tobytes()
         hit = self._values.get(key)
@@ -187,15 +200,7 @@ class ExternalAeroModel(AeroModel):
             self.calls.cache_hits += 1
             self._values.move_to_end(key)
             return hit.copy()
-        t0 = time.perf_counter()
-        try:
-            out = self.function(theta.copy())
-        except Exception as exc:
-            raise ExternalAeroError(f"external aero model {self.name!r} failed at the design "
-                                    f"{_design_text(self.space, theta)}: {type(exc).__name__}: {exc}") from exc
-        finally:
-            self.calls.value_s += time.perf_counter() - t0
-            setattr(self.calls, kind, getattr(self.calls, kind) + 1)
+        out = self._timed(self.function, theta, " failed", "value_s", kind)
         v = self._as_outputs(out, theta)
         self._remember(self._values, key, v)
         return v.copy()
@@ -251,15 +256,7 @@ class ExternalAeroModel(AeroModel):
 
     def _user_jacobian(self, theta: np.ndarray) -> np.ndarray:
         n = len(self.space)
-        t0 = time.perf_counter()
-        try:
-            out = self._jac_fun(theta.copy())
-        except Exception as exc:
-            raise ExternalAeroError(f"external aero model {self.name!r}: the Jacobian function failed at the "
-                                    f"design {_design_text(self.space, theta)}: {type(exc).__name__}: {exc}") from exc
-        finally:
-            self.calls.jacobian_s += time.perf_counter() - t0
-            self.calls.jacobian += 1
+        out = self._timed(self._jac_fun, theta, ": the Jacobian function failed", "jacobian_s", "jacobian")
         try:
             J = np.asarray(out, dtype=float)
         except (TypeError, ValueError) as exc:
