@@ -44,8 +44,11 @@ IPOPT_EXTRA: dict = {}
 OCP_KW: dict = {}  # e.g. the regularisation weights (--reg)
 
 
+SETTINGS_KW: dict = {}  # IpoptSettings fields (--guess-margin, --restart-margins)
+
+
 def make_ocp(track, ds) -> LapOCP:
-    return LapOCP(track, ds=ds, ipopt=IpoptSettings(extra=dict(IPOPT_EXTRA)), **OCP_KW)
+    return LapOCP(track, ds=ds, ipopt=IpoptSettings(extra=dict(IPOPT_EXTRA), **SETTINGS_KW), **OCP_KW)
 
 
 def timed_solve(ocp: LapOCP, theta=None, warm=None) -> dict:
@@ -140,8 +143,17 @@ def main(argv=None):
     ap.add_argument("--ipopt", default="{}", help="extra Ipopt options as JSON")
     ap.add_argument("--reg", default=None, help="control-rate regularisation weights 'steer,Fx' "
                     "(default: LapOCP's)")
+    ap.add_argument("--guess-margin", type=float, default=None,
+                    help="friction margin of the first cold guess (default: IpoptSettings')")
+    ap.add_argument("--restart-margins", default=None, help="margins of the restarts, e.g. '0.7,0.6'")
     a = ap.parse_args(argv)
     IPOPT_EXTRA.update(json.loads(a.ipopt))
+    if a.guess_margin is not None:
+        SETTINGS_KW["guess_margin"] = a.guess_margin
+    if a.restart_margins is not None:
+        SETTINGS_KW["restart_margins"] = tuple(float(v) for v in a.restart_margins.split(","))
+    if SETTINGS_KW:
+        print(f"settings: {SETTINGS_KW}")
     if a.reg is not None:
         OCP_KW["reg"] = tuple(float(v) for v in a.reg.split(","))
         print(f"regularisation weights (steer rate, Fx rate): {OCP_KW['reg']}")

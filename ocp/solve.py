@@ -51,6 +51,8 @@ class IpoptSettings:
     # (0 disables restarts); the friction margins of the next guesses' speed profiles
     restart_after: int = 300
     restart_margins: tuple = (0.75, 0.6)
+    # the friction margin of the first cold guess's quasi-steady speed profile
+    guess_margin: float = 0.9
     # warm starts: after this many iterations without convergence, solve cold instead (0: never)
     warm_fallback_after: int = 100
 
@@ -266,7 +268,7 @@ class LapOCP:
         tried; the last attempt runs to ``max_iter``.  ``stats["attempts"]``
         lists every attempt; ``iter_count`` is the total.
         """
-        margins = (0.9,) + tuple(self.ipopt.restart_margins)
+        margins = (self.ipopt.guess_margin,) + tuple(self.ipopt.restart_margins)
         budget = self.ipopt.restart_after
         if not budget or budget >= self.ipopt.max_iter:
             margins = margins[:1]
