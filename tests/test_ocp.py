@@ -233,6 +233,9 @@ def test_cold_start_restarts_with_the_next_guess(s3100, coarse):
     assert r.iterations == 5 + r.attempts[1]["iterations"]
     assert r.summary()["cold_attempts"] == 2
     assert abs(r.lap_time - r_ref.lap_time) < 0.05  # same lap (up to a neighbouring local minimum)
+    # the first guess's margin is a setting
+    r8 = LapOCP(s3100, ds=20.0, ipopt=IpoptSettings(guess_margin=0.8)).solve()
+    assert r8.attempts[0]["friction_margin"] == 0.8 and r8.attempts[-1]["status"] == "Solve_Succeeded"
     # no restarts when disabled; a failure of the only attempt is an error, not a result
     ocp1 = LapOCP(s3100, ds=4.0, ipopt=IpoptSettings(max_iter=5, restart_after=0))
     with pytest.raises(SolveError, match="Maximum_Iterations_Exceeded"):
