@@ -81,10 +81,6 @@ class AeroModel:
                                            [ca.jacobian(self.casadi_function()(th), th)])
         return np.array(f(self.space.validate(theta))).reshape(3, len(self.space))
 
-    def chain(self, theta, dT_da) -> np.ndarray:
-        """``J(theta)' dT/da``: a gradient in the wing values to one in the design."""
-        return self.jacobian(theta).T @ np.asarray(dT_da, float).reshape(3)
-
     def output_curvature(self, theta, weights) -> np.ndarray:
         """``sum_i weights_i hess(a_i)(theta)`` (n x n): the second-order term of the chain rule
         of a design Hessian.  Symbolic models only (CasADi AD, built on first use)."""

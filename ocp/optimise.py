@@ -212,13 +212,10 @@ def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: 
 
     nr = trust_region_newton(evaluate, sp.normalise(theta0), accept=accept, on_eval=report,
                              max_evals=max(1, max_solves - len(hist)), gtol=gtol, radius=radius,
-                             min_gain=min_gain_s, xtol=0.0)
+                             min_gain=min_gain_s, xtol=0.0, unit=" s", evaluations="solves")
     best = nr.token
-    message = nr.message.replace(" per design range", " s per design range").replace(
-        f"predicts less than {min_gain_s:g}", f"predicts less than {min_gain_s:g} s").replace(
-        "maximum number of evaluations", "maximum number of solves")
     return OuterResult(theta=best.design, lap=best.lap_time, result=best, history=hist,
-                       n_solves=len(hist), wall_s=time.perf_counter() - t0, message=message)
+                       n_solves=len(hist), wall_s=time.perf_counter() - t0, message=nr.message)
 
 
 def projected_gradient(z, g):
@@ -293,7 +290,8 @@ class NewtonResult:
 def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = None, max_evals: int = 25,
                         gtol: float = 1e-4, radius: float = 0.5, min_gain: float = 1e-5,
                         xtol: float = 1e-4, on_eval: Callable | None = None,
-                        error: type[Exception] = RuntimeError) -> NewtonResult:
+                        error: type[Exception] = RuntimeError, unit: str = "",
+                        evaluations: str = "evaluations") -> NewtonResult:
     """Projected trust-region Newton on [0, 1]^n for any objective: the loop of
     :func:`lap_optimal_newton`, of the season and of the external trust region.
 
@@ -313,7 +311,8 @@ def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = Non
     lap), which is convergence to the solver's accuracy.  A model that
     predicts no decrease never accepts a step (``_box_newton_step`` returns a
     descent step, so this guards only against a failed evaluation).  A failed
-    evaluation at ``z0`` raises ``error``.
+    evaluation at ``z0`` raises ``error``.  ``unit`` (of the value, e.g. " s") and
+    ``evaluations`` (what one evaluation is called) only word the stop message.
     """
     z = np.asarray(z0, float).copy()
     n_evals = 0
@@ -336,11 +335,11 @@ def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = Non
     if accept is not None:
         accept(tok)
     report(z, v, g, tok, True, float("nan"), projected_gradient(z, g))
-    message = "maximum number of evaluations reached"
+    message = f"maximum number of {evaluations} reached"
     while n_evals < max_evals:
         pg = projected_gradient(z, g)
         if np.abs(pg).max() < gtol:
-            message = f"projected gradient below {gtol:g} per design range"
+            message = f"projected gradient below {gtol:g}{unit} per design range"
             break
         if radius < xtol:
             message = f"trust radius below {xtol:g} of the design range (converged to the solver's accuracy)"
@@ -353,7 +352,7 @@ def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = Non
             message = "step below 1e-10 (converged to the solver's accuracy)"
             break
         if pred <= min_gain and np.linalg.norm(step) < 0.99 * radius:
-            message = f"full Newton step predicts less than {min_gain:g}"
+            message = f"full Newton step predicts less than {min_gain:g}{unit}"
             break
         v_new, g_new, H_new, tok_new = call(z_new)
         # a model that predicts no decrease (pred <= 0) cannot accept a step

@@ -95,7 +95,7 @@ class RegularisationSensitivity:
         """The factorised :meth:`kkt_matrix` (an object with ``solve``)."""
         K = self.kkt_matrix(x, p, lam_g, lam_x)
         N = self.tr.N
-        if K.shape[0] != 15 * N or x.size != 7 * N:
+        if x.size != 7 * N:  # the simultaneous NLP's design columns: SuperLU's own ordering
             return spla.splu(K)
         # node by node (7 variables, then the node's 5 defects and 3 path rows): a banded
         # matrix with the periodic corner, which SuperLU factorises in this order faster than

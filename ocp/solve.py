@@ -242,7 +242,8 @@ class LapOCP:
             tg = time.perf_counter()
             grad = self._design_gradient(x, p, sol)
             if self.parameter_route:  # chain rule through the wing's 3 x n Jacobian
-                dT_da, grad = grad, self.model.chain(theta, grad)
+                Jw = self.model.jacobian(theta)
+                dT_da, grad = grad, Jw.T @ grad
             grad_wall = time.perf_counter() - tg
         res = self._result(x, theta_opt, grad, stats, wall, opts_warm)
         res.attempts = list(stats.get("attempts", []))
@@ -253,7 +254,7 @@ class LapOCP:
         if self.parameter_route:
             res.dT_da = dT_da  # dT/d(CLA, CDA, x_CoP) of the wing
             res.dJ_da = self._last_dJ_da = res.dJ_dtheta  # the same for the objective J (of output_hessian)
-            res.dJ_dtheta = self.model.chain(theta, res.dJ_dtheta)
+            res.dJ_dtheta = Jw.T @ res.dJ_dtheta
         return res
 
     def _cold(self, theta, args):
