@@ -8,6 +8,7 @@ wheel power and the traction cap) and braking follows the brake balance.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,6 +77,41 @@ def resistance(car: CarParams, v, CLA, CDA):
     return drag + car.rolling_resistance * (car.mass * car.g + down)
 
 
+def _scalar_accel(car: CarParams, CLA: float, CDA: float, beta_f: float, friction_margin: float):
+    """``accel(v, kappa, forward)`` [m/s^2] on Python floats for the sequential sweeps: the
+    drive (forward) or brake (backward) acceleration of :func:`long_force_limits` and
+    :func:`resistance`, the same arithmetic in the same order (so the same bits), without
+    numpy's per-call overhead on scalars (the sweeps were 0.7 s of a 3.6-s cold solve)."""
+    rho_half, mass, g, l = 0.5 * car.rho, car.mass, car.g, car.wheelbase
+    a, b, mu, ls, fzn = car.a, car.b, car.mu, car.load_sensitivity, car.fz_nominal
+    mux, crr, bb = car.mu_x_over_mu_y, car.rolling_resistance, car.brake_balance
+    drive_max, brake_max, power = car.drive_force_max, car.brake_force_max, car.wheel_power
+    W = mass * g
+    static_f, static_r = W * b / l, W * a / l
+    sqrt = math.sqrt
+
+    def accel(v, kappa, forward):
+        q = rho_half * v * v
+        down, drag = q * CLA, q * CDA
+        Fzf = static_f + beta_f * down
+        Fzr = static_r + (1.0 - beta_f) * down
+        gf = friction_margin * (mu * (1.0 + ls * (Fzf - fzn) / fzn) * Fzf)
+        gr = friction_margin * (mu * (1.0 + ls * (Fzr - fzn) / fzn) * Fzr)
+        lat = mass * v * v * abs(kappa)
+        res = drag + crr * (W + down)
+        lr = lat * a / l
+        rem_r = sqrt(max(gr**2 - lr**2, 0.0)) * mux
+        if forward:
+            drive = min(min(rem_r, drive_max), power / max(v, 1.0))
+            return (drive - res) / mass
+        lf = lat * b / l
+        rem_f = sqrt(max(gf**2 - lf**2, 0.0)) * mux
+        brake = min(min(rem_f / bb, rem_r / (1.0 - bb)), brake_max)
+        return (brake + res) / mass
+
+    return accel
+
+
 def qss_lap(car: CarParams, s: np.ndarray, kappa: np.ndarray, length: float, CLA: float, CDA: float,
             beta_f: float, friction_margin: float = 1.0) -> QSSResult:
     """Forward-backward lap on nodes ``s`` (periodic, spacing ``ds``) with curvature ``kappa``.
@@ -89,26 +125,25 @@ def qss_lap(car: CarParams, s: np.ndarray, kappa: np.ndarray, length: float, CLA
     start = int(np.argmin(v_cap))
     order = (start + np.arange(N)) % N
 
+    accel = _scalar_accel(car, CLA, CDA, beta_f, friction_margin)
+
     def sweep(sign):
-        v = v_cap.copy()
+        vc = v_cap.tolist()
+        v = list(vc)
+        kap, hs = kappa.tolist(), ds.tolist()
         # both sweeps start at the slowest corner, where v = v_cap is binding
-        idx = order if sign > 0 else (start - np.arange(N)) % N
+        idx = (order if sign > 0 else (start - np.arange(N)) % N).tolist()
+        forward = sign > 0
         prev = idx[0]
         for i in idx[1:]:
-            h = ds[prev] if sign > 0 else ds[i]
-            k_mid = 0.5 * (kappa[prev] + kappa[i])
-
-            def accel(vv):
-                d, b = long_force_limits(car, vv, k_mid, CLA, CDA, beta_f, friction_margin)
-                res = resistance(car, vv, CLA, CDA)
-                return (d - res) / car.mass if sign > 0 else (b + res) / car.mass
-
+            h = hs[prev] if forward else hs[i]
+            k_mid = 0.5 * (kap[prev] + kap[i])
             v0 = v[prev]
-            v_half = np.sqrt(max(v0**2 + h * accel(v0), 1.0))
-            v_new = np.sqrt(max(v0**2 + 2 * h * accel(v_half), 1.0))
-            v[i] = min(v_cap[i], v_new)
+            v_half = math.sqrt(max(v0**2 + h * accel(v0, k_mid, forward), 1.0))
+            v_new = math.sqrt(max(v0**2 + 2 * h * accel(v_half, k_mid, forward), 1.0))
+            v[i] = min(vc[i], v_new)
             prev = i
-        return v
+        return np.array(v)
 
     v = np.minimum(sweep(+1), sweep(-1))
     v_next = np.roll(v, -1)
