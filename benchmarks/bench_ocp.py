@@ -20,23 +20,33 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ocp.solve import LapOCP  # noqa: E402
+from ocp.race import race_possible  # noqa: E402
+from ocp.solve import IpoptSettings, LapOCP  # noqa: E402
 from tracks import load_track  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "tracks"
 
 
-def cold(track, ds):
+def cold(track, ds, race=None):
     t0 = time.perf_counter()
-    ocp = LapOCP(track, ds=ds)
+    ocp = LapOCP(track, ds=ds, ipopt=IpoptSettings(race=race))
     r = ocp.solve()
     return time.perf_counter() - t0, r, ocp
 
 
-def median_cold(track, ds, repeat):
-    runs = [cold(track, ds) for _ in range(repeat)]
+def median_cold(track, ds, repeat, race=None):
+    runs = [cold(track, ds, race) for _ in range(repeat)]
     walls = [w for w, _, _ in runs]
     return statistics.median(walls), runs[-1][1], runs[-1][2]
+
+
+def how(r) -> str:
+    """Which guess won a raced cold solve, or that it was not raced."""
+    raced = [a for a in r.attempts if a.get("raced")]
+    if not raced:
+        return "one process"
+    return "raced: " + ", ".join(f"margin {a['friction_margin']} {a['status'].split(':')[0]} "
+                                 f"{a['iterations']} it" for a in raced)
 
 
 def main(argv=None):
@@ -47,12 +57,18 @@ def main(argv=None):
     a = ap.parse_args(argv)
 
     s3100 = load_track("synthetic-3100")
-    w, r, ocp = median_cold(s3100, 2.0, a.repeat)
-    print(f"synthetic-3100 ds=2: cold wall median {w:.2f} s (target <= 5 s), lap {r.lap_time:.3f} s, "
-          f"{r.iterations} it, build {ocp.build_s:.2f} s")
+    racing = race_possible(None, 0)
+    print(f"cold solves race their first two guesses on two cores: {'yes' if racing else 'no'} "
+          f"(ocp/race.py); each cold case is also timed in one process")
+    w_race, r, ocp = median_cold(s3100, 2.0, a.repeat)
+    w_one, r1, _ = median_cold(s3100, 2.0, a.repeat, race=False)
+    print(f"synthetic-3100 ds=2: cold wall median {w_race:.2f} s (target <= 5 s), lap {r.lap_time:.3f} s, "
+          f"{r.iterations} it, build {ocp.build_s:.2f} s [{how(r)}]; in one process {w_one:.2f} s, "
+          f"{r1.iterations} it")
+    w = min(w_race, w_one)  # the ratios below are to the faster cold solve
 
     # gradient overhead: the multiplier gradient vs. the solve (first solve builds its functions)
-    ocp2 = LapOCP(s3100, ds=2.0)
+    ocp2 = LapOCP(s3100, ds=2.0, ipopt=IpoptSettings(race=False))
     first = ocp2.solve()
     tg = statistics.median([ocp2.solve(warm=True).gradient_wall_s for _ in range(a.repeat)])
     print(f"design gradient: {tg * 1e3:.0f} ms after each solve = {100 * tg / w:.1f} % of a cold solve "
@@ -73,13 +89,15 @@ def main(argv=None):
         ws.append((time.perf_counter() - t0, rw.iterations))
     tw = statistics.median([x for x, _ in ws])
     print(f"warm re-solve after a small design change: median {tw:.2f} s, {statistics.median([i for _, i in ws]):.0f} it "
-          f"= {100 * tw / w:.0f} % of a cold solve (target <= 15 %)")
+          f"= {100 * tw / w:.0f} % of the faster cold solve (target <= 15 %)")
 
     if SHARED.exists():
         cat = load_track(SHARED / "Catalunya.csv")
         wc, rc, oc = median_cold(cat, 2.5, max(1, a.repeat - 1))
+        wc1, rc1, _ = median_cold(cat, 2.5, 1, race=False)
         print(f"Catalunya ds=2.5: cold wall median {wc:.2f} s (target <= 10 s), lap {rc.lap_time:.3f} s, "
-              f"{rc.iterations} it, {rc.n_nodes} nodes")
+              f"{rc.iterations} it, {rc.n_nodes} nodes [{how(rc)}]; in one process {wc1:.2f} s, "
+              f"{rc1.iterations} it, lap {rc1.lap_time:.3f} s")
 
     if not a.skip_scaling:
         rows = []

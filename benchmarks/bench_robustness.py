@@ -9,7 +9,9 @@
   Catalunya at ds = 2.5 m) and the warm re-solve after a small design change.
 
 The machine is shared: CPU time (``time.process_time``) and iteration counts
-are the numbers to compare; wall times are printed beside them.  Every timed
+are the numbers to compare; wall times are printed beside them.  A raced cold
+solve (``--race``, on by default on two or more cores) runs in two child
+processes; their CPU time is counted (and is about twice the wall time).  Every timed
 solve includes the initial guess (``LapOCP.solve`` builds it) but not the NLP
 construction, which is reported separately.
 
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import statistics
 import sys
 import time
@@ -51,15 +54,21 @@ def make_ocp(track, ds) -> LapOCP:
     return LapOCP(track, ds=ds, ipopt=IpoptSettings(extra=dict(IPOPT_EXTRA), **SETTINGS_KW), **OCP_KW)
 
 
+def cpu_time() -> float:
+    """CPU seconds of this process and of its reaped children (the raced solves' workers)."""
+    ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + ch.ru_utime + ch.ru_stime
+
+
 def timed_solve(ocp: LapOCP, theta=None, warm=None) -> dict:
     """One solve; never raises: a failed solve is reported with its status."""
-    c0, w0 = time.process_time(), time.perf_counter()
+    c0, w0 = cpu_time(), time.perf_counter()
     try:
         r = ocp.solve(theta, warm=warm)
         out = dict(ok=r.status in OK_STATUSES, status=r.status, it=r.iterations, T=r.lap_time)
     except SolveError as e:
         out = dict(ok=False, status=e.status, it=int(e.stats.get("iter_count", -1)), T=float("nan"))
-    out.update(cpu=time.process_time() - c0, wall=time.perf_counter() - w0)
+    out.update(cpu=cpu_time() - c0, wall=time.perf_counter() - w0)
     return out
 
 
@@ -146,7 +155,11 @@ def main(argv=None):
     ap.add_argument("--guess-margin", type=float, default=None,
                     help="friction margin of the first cold guess (default: IpoptSettings')")
     ap.add_argument("--restart-margins", default=None, help="margins of the restarts, e.g. '0.7,0.6'")
+    ap.add_argument("--race", choices=("auto", "on", "off"), default="auto",
+                    help="race the first two cold guesses in two processes (default: auto, see ocp/race.py)")
     a = ap.parse_args(argv)
+    if a.race != "auto":
+        SETTINGS_KW["race"] = a.race == "on"
     IPOPT_EXTRA.update(json.loads(a.ipopt))
     if a.guess_margin is not None:
         SETTINGS_KW["guess_margin"] = a.guess_margin

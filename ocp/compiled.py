@@ -241,19 +241,10 @@ class CompiledLapOCP(LapOCP):
         self._vm_derivs = self._derivs
         self._derivs = {**self._derivs, **ext}
         self._sens = None
-        self._warm_solver = None
+        # every solver of the OCP (cold, budget, warm, race) solves the library's oracle
+        self._nlp = self._oracle
+        self._warm_solver, self._budget, self._racers = None, None, {}
         self.solver = ca.nlpsol("lap_compiled", "ipopt", self._oracle, opts)
-
-    def _warm(self):
-        if not self.compiled:
-            return super()._warm()
-        if self._warm_solver is None:
-            o = dict(self._opts)
-            o["ipopt"] = dict(o["ipopt"], warm_start_init_point="yes", mu_init=1e-6,
-                              warm_start_bound_push=1e-9, warm_start_slack_bound_push=1e-9,
-                              warm_start_mult_bound_push=1e-9)
-            self._warm_solver = ca.nlpsol("lap_compiled_warm", "ipopt", self._oracle, o)
-        return self._warm_solver
 
 
 def compiled_ocp(track, ds: float = 2.0, model: str | AeroModel = DEFAULT_LAP_MODEL,

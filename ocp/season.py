@@ -54,6 +54,7 @@ same variables for its workers by default.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import math
 import os
@@ -70,7 +71,7 @@ from aero import DEFAULT_LAP_MODEL, AeroModel, get_model
 
 from .optimise import NewtonResult, lap_optimal_newton, projected_gradient  # noqa: F401 (re-exported)
 from .optimise import trust_region_newton as _trust_region_newton
-from .solve import LapOCP, SolveError
+from .solve import IpoptSettings, LapOCP, SolveError
 
 #: environment of the worker processes: one thread per numerical library
 THREAD_ENV = {
@@ -200,7 +201,12 @@ class TrackEvaluator:
     def __init__(self, job: TrackJob):
         t0 = time.perf_counter()
         self.job = job
-        self.ocp = LapOCP(job.track, job.ds, job.model, job.car, ipopt=job.ipopt)
+        # the season spreads its tracks over the cores: a track's cold solves do not race their
+        # guesses on a second core (ocp.race) unless asked to
+        ipopt = job.ipopt or IpoptSettings()
+        if ipopt.race is None:
+            ipopt = dataclasses.replace(ipopt, race=False)
+        self.ocp = LapOCP(job.track, job.ds, job.model, job.car, ipopt=ipopt)
         self.name = job.track.name
         self.accepted = None  # Warm of the accepted iterate
         self.trials: dict[int, object] = {}

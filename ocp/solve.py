@@ -21,6 +21,7 @@ from . import vehicle
 from .params import CarParams, default_car
 from .derivatives import nlp_derivative_functions
 from .qss import qss_lap
+from . import race as _race
 from .sensitivity import RegularisationSensitivity
 from .results import LapResult
 from .transcription import DEFAULT_REG, U_SCALE, X_SCALE, node_outputs, transcribe
@@ -55,6 +56,8 @@ class IpoptSettings:
     guess_margin: float = 0.9
     # warm starts: after this many iterations without convergence, solve cold instead (0: never)
     warm_fallback_after: int = 100
+    # race the first two cold guesses in two worker processes (None: when a core is free, see ocp.race)
+    race: bool | None = None
 
     def options(self) -> dict:
         o = {
@@ -133,10 +136,13 @@ class LapOCP:
             opts.update({k: f for k, f in self._derivs.items() if not k.startswith("_")})
         else:
             opts["expand"] = expand and self.model.symbolic
-        self.solver = ca.nlpsol("lap", "ipopt", self.tr.nlp, opts)
+        self._nlp = self.tr.nlp  # what the solvers solve (the compiled OCP swaps in its library)
+        self.solver = ca.nlpsol("lap", "ipopt", self._nlp, opts)
         self._opts = opts
         self._warm_solver = None
         self._budget = None  # the cold solver with the restart budget, built on first need
+        self._racers: dict = {}  # the race's solvers, built on first need (see ocp.race)
+        self._race_counts = None
         self._out_fun, self._out_keys = node_outputs(self.car)
         self._last: Warm | None = None
         self.build_s = time.perf_counter() - t0
@@ -268,13 +274,32 @@ class LapOCP:
         margin of the quasi-steady speed profile, see ``restart_margins``) is
         tried; the last attempt runs to ``max_iter``.  ``stats["attempts"]``
         lists every attempt; ``iter_count`` is the total.
+
+        With a free core the first two guesses run at the same time, one worker
+        process each, and the one that converges in fewer iterations is kept
+        (:mod:`ocp.race`); ``iter_count`` is then the winner's (plus those of any
+        sequential attempts after a race that neither guess won).
         """
         margins = (self.ipopt.guess_margin,) + tuple(self.ipopt.restart_margins)
         budget = self.ipopt.restart_after
         if not budget or budget >= self.ipopt.max_iter:
             margins = margins[:1]
-        attempts, total = [], 0
-        for k, margin in enumerate(margins):
+        attempts, total, first = [], 0, 0
+        if len(margins) >= 2 and _race.race_possible(self.ipopt.race, self.ipopt.print_level):
+            # the first two guesses at once, one worker process each; the fewest iterations win
+            entries = [(self._racer(k, last=len(margins) == k + 1),
+                        (lambda m=m: self.initial_guess(theta, friction_margin=m)),
+                        {"friction_margin": m, "raced": True}) for k, m in enumerate(margins[:2])]
+            win, results = _race.race(entries, args, self._race_counts, OK_STATUSES)
+            attempts = [a for _, _, a in results]
+            if win is not None:
+                sol, stats, _ = results[win]
+                stats = dict(stats, iter_count=attempts[win]["iterations"], attempts=attempts)
+                return sol, stats
+            total, first = max(a["iterations"] for a in attempts), 2  # both ran side by side
+        sol, stats = None, {}
+        for k in range(first, len(margins)):
+            margin = margins[k]
             last = k == len(margins) - 1
             solver = self.solver if last else self._budget_solver()
             sol = solver(**dict(args, x0=self.initial_guess(theta, friction_margin=margin)))
@@ -284,16 +309,38 @@ class LapOCP:
                              "iterations": int(stats.get("iter_count", 0))})
             if stats.get("return_status") in OK_STATUSES:
                 break
+        if sol is None:  # the race was the whole sequence and neither guess converged
+            sol, stats, _ = next((r for r in results if r[0] is not None), results[0])
+            stats = dict(stats)
+            if sol is None:
+                raise SolveError(f"Ipopt did not converge on {self.track.name}: "
+                                 + "; ".join(f"margin {a['friction_margin']}: {a['status']}" for a in attempts),
+                                 attempts[-1]["status"], None, {"attempts": attempts})
         stats["iter_count"] = total
         stats["attempts"] = attempts
         return sol, stats
+
+    def _racer(self, k: int, last: bool):
+        """Race entry k's solver: the budget solver's options (no budget if ``last``) and an
+        iteration counter in slot k of the shared counts."""
+        if (k, last) not in self._racers:
+            if self._race_counts is None:
+                self._race_counts = _race.shared_counts(2)
+            nx, ng = self.tr.nlp["x"].numel(), self.tr.nlp["g"].numel()
+            cb = _race.IterationCounter(f"lap_race_counter_{k}", nx, ng, self.tr.nlp["p"].numel())
+            cb.counts, cb.slot = self._race_counts, k
+            o = dict(self._opts, iteration_callback=cb)
+            if not last:
+                o["ipopt"] = dict(o["ipopt"], max_iter=int(self.ipopt.restart_after))
+            self._racers[(k, last)] = (ca.nlpsol(f"lap_race_{k}", "ipopt", self._nlp, o), cb)
+        return self._racers[(k, last)][0]
 
     def _budget_solver(self):
         """The cold solver with ``max_iter`` = ``restart_after`` (for the abandoned starts)."""
         if self._budget is None:
             o = dict(self._opts)
             o["ipopt"] = dict(o["ipopt"], max_iter=int(self.ipopt.restart_after))
-            self._budget = ca.nlpsol("lap_budget", "ipopt", self.tr.nlp, o)
+            self._budget = ca.nlpsol("lap_budget", "ipopt", self._nlp, o)
         return self._budget
 
     def _warm(self):
@@ -304,7 +351,7 @@ class LapOCP:
                               max_iter=int(self.ipopt.warm_fallback_after or self.ipopt.max_iter),
                               warm_start_bound_push=1e-9, warm_start_slack_bound_push=1e-9,
                               warm_start_mult_bound_push=1e-9)
-            self._warm_solver = ca.nlpsol("lap_warm", "ipopt", self.tr.nlp, o)
+            self._warm_solver = ca.nlpsol("lap_warm", "ipopt", self._nlp, o)
         return self._warm_solver
 
     def _design_gradient(self, x, theta, sol) -> np.ndarray:

@@ -225,7 +225,8 @@ def test_cold_start_restarts_with_the_next_guess(s3100, coarse):
     next guess; every attempt is reported and the iteration count is the total."""
     _, r_ref = coarse
     assert [a["friction_margin"] for a in r_ref.attempts][:1] == [0.9]
-    ocp = LapOCP(s3100, ds=4.0, ipopt=IpoptSettings(tol=1e-10, restart_after=5, restart_margins=(0.75,)))
+    ocp = LapOCP(s3100, ds=4.0, ipopt=IpoptSettings(tol=1e-10, restart_after=5, restart_margins=(0.75,),
+                                                   race=False))
     r = ocp.solve()
     assert [a["friction_margin"] for a in r.attempts] == [0.9, 0.75]
     assert r.attempts[0] == {"friction_margin": 0.9, "status": "Maximum_Iterations_Exceeded", "iterations": 5}
@@ -234,7 +235,7 @@ def test_cold_start_restarts_with_the_next_guess(s3100, coarse):
     assert r.summary()["cold_attempts"] == 2
     assert abs(r.lap_time - r_ref.lap_time) < 0.05  # same lap (up to a neighbouring local minimum)
     # the first guess's margin is a setting
-    r8 = LapOCP(s3100, ds=20.0, ipopt=IpoptSettings(guess_margin=0.8)).solve()
+    r8 = LapOCP(s3100, ds=20.0, ipopt=IpoptSettings(guess_margin=0.8, race=False)).solve()
     assert r8.attempts[0]["friction_margin"] == 0.8 and r8.attempts[-1]["status"] == "Solve_Succeeded"
     # no restarts when disabled; a failure of the only attempt is an error, not a result
     ocp1 = LapOCP(s3100, ds=4.0, ipopt=IpoptSettings(max_iter=5, restart_after=0))
@@ -243,7 +244,7 @@ def test_cold_start_restarts_with_the_next_guess(s3100, coarse):
 
 
 def test_a_wandering_warm_start_falls_back_to_a_cold_solve(s3100):
-    ocp = LapOCP(s3100, ds=4.0, ipopt=IpoptSettings(warm_fallback_after=2))
+    ocp = LapOCP(s3100, ds=4.0, ipopt=IpoptSettings(warm_fallback_after=2, race=False))
     r0 = ocp.solve()
     far = REAR_WING.denormalise(np.full(len(REAR_WING), 0.8))  # far from the warm point
     r = ocp.solve(far, warm=True)

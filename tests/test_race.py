@@ -1,0 +1,102 @@
+"""Racing the first two cold guesses in two worker processes (ocp/race.py)."""
+import os
+import time
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ocp import race
+from ocp.solve import OK_STATUSES, IpoptSettings, LapOCP
+from tracks import load_track
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="racing needs fork")
+
+
+class FakeSolver:
+    """Stands in for an Ipopt solver: takes ``iterations`` steps of ``dt`` seconds, counting them in
+    the shared counts like the iteration callback, then ends with ``status`` (or raises / dies)."""
+
+    def __init__(self, iterations, dt, status="Solve_Succeeded", counts=None, slot=0, fail=None):
+        self.iterations, self.dt, self.status, self.fail = iterations, dt, status, fail
+        self.counts, self.slot = counts, slot
+
+    def __call__(self, **args):
+        for _ in range(self.iterations + 1):  # iteration 0 is the start
+            self.counts[self.slot] += 1
+            time.sleep(self.dt)
+        if self.fail == "raise":
+            raise RuntimeError("the fake solver broke")
+        if self.fail == "die":
+            os._exit(3)
+        return {"x": ca.DM([float(self.slot)]), "f": ca.DM(1.0)}
+
+    def stats(self):
+        return {"return_status": self.status, "iter_count": self.iterations}
+
+
+def run(specs):
+    counts = race.shared_counts(len(specs))
+    entries = [(FakeSolver(*s[:2], **s[2] if len(s) > 2 else {}, counts=counts, slot=i),
+                (lambda: None), {"friction_margin": 0.9 - 0.15 * i, "raced": True})
+               for i, s in enumerate(specs)]
+    return race.race(entries, {}, counts, OK_STATUSES, poll_s=0.001)
+
+
+def test_the_fewest_iterations_win_not_the_first_to_finish():
+    # entry 1 finishes first (fast iterations) but needs more of them: entry 0 wins
+    win, res = run([(6, 0.03), (9, 0.002)])
+    assert win == 0
+    assert float(res[0][0]["x"]) == 0.0 and res[0][2]["iterations"] == 6
+    assert res[1][2]["status"] == "Solve_Succeeded" and res[1][2]["iterations"] == 9
+    # entry 1 needs fewer iterations: it wins, and entry 0 is stopped once it has taken more
+    win, res = run([(40, 0.01), (5, 0.005)])
+    assert win == 1 and float(res[1][0]["x"]) == 1.0
+    assert res[0][2]["status"] == race.STOPPED and 5 <= res[0][2]["iterations"] < 40
+    assert res[0][0] is None
+
+
+def test_a_tie_goes_to_the_earlier_guess():
+    win, _ = run([(7, 0.01), (7, 0.001)])
+    assert win == 0
+
+
+def test_failures_of_a_worker_are_reported_and_the_other_wins():
+    win, res = run([(3, 0.001, {"fail": "raise"}), (8, 0.002)])
+    assert win == 1
+    assert res[0][2]["status"].startswith("worker failed: RuntimeError: the fake solver broke")
+    win, res = run([(3, 0.001, {"fail": "die"}), (8, 0.002)])
+    assert win == 1 and "the worker died (exit code 3)" in res[0][2]["status"]
+    # a solve that ends without converging is no winner either
+    win, res = run([(4, 0.001, {"status": "Maximum_Iterations_Exceeded"}), (6, 0.002)])
+    assert win == 1 and res[0][2]["status"] == "Maximum_Iterations_Exceeded"
+    win, res = run([(4, 0.001, {"status": "Maximum_Iterations_Exceeded"}), (2, 0.001, {"fail": "raise"})])
+    assert win is None
+
+
+def test_race_possible_respects_settings_and_environment(monkeypatch):
+    assert race.race_possible(False, 0) is False
+    assert race.race_possible(True, 5) is True
+    monkeypatch.setenv(race.ENV, "0")
+    assert race.race_possible(None, 0) is False
+    monkeypatch.delenv(race.ENV)
+    assert race.race_possible(None, 3) is False  # Ipopt output requested: one log, not two
+    assert race.race_possible(None, 0) is (race.usable_cores() >= 2)
+
+
+def test_a_raced_cold_solve_equals_the_sequential_one():
+    track = load_track("synthetic-3100")
+    seq = LapOCP(track, ds=8.0, ipopt=IpoptSettings(race=False)).solve()
+    ocp = LapOCP(track, ds=8.0, ipopt=IpoptSettings(race=True))
+    raced = ocp.solve()
+    assert [a["friction_margin"] for a in raced.attempts] == [0.9, 0.75]
+    assert all(a["raced"] for a in raced.attempts)
+    winner = [a for a in raced.attempts if a["status"] in OK_STATUSES]
+    assert len(winner) >= 1 and raced.iterations == min(a["iterations"] for a in winner)
+    if raced.attempts[0]["status"] in OK_STATUSES and raced.attempts[0]["iterations"] <= raced.iterations:
+        # the first guess won: the very same solution as the sequential solve
+        assert raced.lap_time == seq.lap_time
+        np.testing.assert_array_equal(raced.dT_dtheta, seq.dT_dtheta)
+    # the winner's primal-dual point is kept: a warm re-solve from it takes few iterations
+    again = ocp.solve(warm=True)
+    assert again.iterations <= 3 and abs(again.lap_time - raced.lap_time) < 1e-6
