@@ -144,11 +144,11 @@ def nlp_derivative_functions(tr: Transcription, car) -> dict:
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
     # --- parameter derivatives (for the sensitivity of the solution) ---------
     # p enters only through the 3 car-aero values a(p): d(grad_x L)/dp = d(grad_x L)/da . da/dp
-    Lk_a = ca.Function("node_Lxa", [z, kap, aero, sigma, lam, mu],
-                       [ca.jacobian(ca.gradient(Lk, z), aero),
-                        ca.jacobian(fs, aero), ca.jacobian(path, aero),
-                        ca.gradient(Lk, aero), ca.hessian(Lk, aero)[0]]).expand()
-    Lxa, fsa, patha, La, Laa = Lk_a.map(N)(W, K, aero_p, lam_f, lam_d + shift_right(lam_d), Lg[5:, :])
+    node_args = (W, K, aero_p, lam_f, lam_d + shift_right(lam_d), Lg[5:, :])
+    mixed = [ca.jacobian(ca.gradient(Lk, z), aero), ca.jacobian(fs, aero), ca.jacobian(path, aero)]
+    # the gradient's node function has only the mixed derivatives (the design Hessian's, below, more)
+    Lk_a = ca.Function("node_Lxa", [z, kap, aero, sigma, lam, mu], mixed).expand()
+    Lxa, fsa, patha = Lk_a.map(N)(*node_args)
     # mapped outputs are horizontally stacked (rows x 3N); node k occupies columns 3k..3k+2
     Lxa = ca.reshape(ca.densify(Lxa), 7, 3 * N)
     ga = ca.vertcat(-0.5 * h * (ca.densify(fsa) + shift_left_blocks(ca.densify(fsa), 3)), ca.densify(patha))
@@ -160,6 +160,9 @@ def nlp_derivative_functions(tr: Transcription, car) -> dict:
         # second derivative of the Lagrangian in p: a_p' L_aa a_p + sum_i L_a_i hess(a_i).  Only the
         # design Hessian needs it, and the Hessians of a large aero model (vlm: ~5 s) are costly to
         # build, so it is built on first use
+        Lk_aa = ca.Function("node_Laa", [z, kap, aero, sigma, lam, mu],
+                            [ca.gradient(Lk, aero), ca.hessian(Lk, aero)[0]]).expand()
+        La, Laa = Lk_aa.map(N)(*node_args)
         La_sum = ca.sum2(La)
         Laa_sum = ca.reshape(ca.sum2(ca.reshape(ca.densify(Laa), 9, N)), 3, 3)
         Lpp = a_p.T @ Laa_sum @ a_p

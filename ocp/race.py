@@ -20,14 +20,17 @@ in sequence order, each with its status and iterations, the loser's as
 
 Racing is on by default when it can help and cannot hurt: two or more usable
 cores, the main thread of a process that is not a daemon (pool workers are, and
-have their core each), ``fork`` available, no Ipopt output requested, and the
-environment variable ``WINGLAP_RACE`` not ``0`` (the season's workers set it).
+have their core each), ``fork`` available, JAX not imported (its threads make a
+fork unsafe), no Ipopt output requested, and the environment variable
+``WINGLAP_RACE`` not ``0``.  The season's evaluators do not race (its tracks
+share the cores).
 ``IpoptSettings.race`` forces it on (``True``) or off (``False``).
 """
 from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import sys
 import threading
 import traceback
 from multiprocessing.connection import wait
@@ -53,7 +56,8 @@ def race_possible(setting: bool | None, print_level: int) -> bool:
         return bool(setting) and hasattr(os, "fork")
     return (hasattr(os, "fork") and usable_cores() >= 2 and os.environ.get(ENV, "") != "0"
             and threading.current_thread() is threading.main_thread()
-            and not mp.current_process().daemon and print_level == 0)
+            and not mp.current_process().daemon and print_level == 0
+            and "jax" not in sys.modules)  # JAX runs threads of its own: forking it is unsafe
 
 
 class IterationCounter(ca.Callback):

@@ -25,12 +25,68 @@ import scipy.sparse.linalg as spla
 from .derivatives import blocks_to_rows
 
 
+class _Eval:
+    """A CasADi Function evaluated straight into numpy arrays (the nonzeros of its outputs, in
+    their sparsity's column-major order) through its buffer interface: no DM in between."""
 
-def _csc(M) -> sps.csc_matrix:
-    M = ca.DM(M)
-    sp = M.sparsity()
-    colind, row = np.array(sp.colind()), np.array(sp.row())
-    return sps.csc_matrix((np.array(M.nonzeros()), row, colind), shape=M.shape)
+    def __init__(self, f: ca.Function):
+        self.f = f
+        self._buf, self._eval = f.buffer()
+        self._n_in = [f.nnz_in(i) for i in range(f.n_in())]
+        self._out = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        for i, o in enumerate(self._out):
+            self._buf.set_res(i, memoryview(o))
+
+    def __call__(self, *args) -> list[np.ndarray]:
+        keep = []  # the buffer holds pointers: the arrays must live until the call
+        for i, a in enumerate(args):
+            a = np.ascontiguousarray(np.asarray(a, dtype=float).ravel())
+            if a.size != self._n_in[i]:
+                raise ValueError(f"{self.f.name()}: input {i} has {a.size} values, expected {self._n_in[i]}")
+            keep.append(a)
+            self._buf.set_arg(i, memoryview(a))
+        self._eval()
+        return [o.copy() for o in self._out]
+
+    def dense(self, i: int, nz: np.ndarray) -> np.ndarray:
+        """Output ``i``'s nonzeros ``nz`` as a dense array."""
+        sp = self.f.sparsity_out(i)
+        if sp.is_dense():
+            return nz.reshape(sp.shape, order="F")
+        M = np.zeros(sp.shape)
+        r, c = sp.get_triplet()
+        M[np.asarray(r, int), np.asarray(c, int)] = nz
+        return M
+
+
+class _KKTPattern:
+    """The sparsity of the KKT matrix ``[[H + Sigma_x, J'], [J, -Sigma_g^-1]]`` in a given order,
+    worked out once: each evaluation then fills the CSC data by one ``bincount`` of the Hessian,
+    Jacobian and diagonal values (no sparse-matrix algebra per solve)."""
+
+    def __init__(self, spH: ca.Sparsity, spJ: ca.Sparsity, order: np.ndarray | None = None):
+        nx, ng = spH.size1(), spJ.size1()
+        n = nx + ng
+        hr, hc = (np.asarray(v, np.int64) for v in spH.get_triplet())
+        jr, jc = (np.asarray(v, np.int64) for v in spJ.get_triplet())
+        self.off = hr != hc  # strictly upper Hessian entries, mirrored below the diagonal
+        d = np.arange(n, dtype=np.int64)
+        rows = np.concatenate([hr, hc[self.off], nx + jr, jc, d])
+        cols = np.concatenate([hc, hr[self.off], jc, nx + jr, d])
+        if order is not None:  # position of every original row/column in the new order
+            pos = np.empty(n, np.int64)
+            pos[order] = np.arange(n)
+            rows, cols = pos[rows], pos[cols]
+        keys, self.inverse = np.unique(cols * n + rows, return_inverse=True)
+        self.indices = (keys % n).astype(np.int32)
+        self.indptr = np.searchsorted(keys // n, np.arange(n + 1)).astype(np.int32)
+        self.shape = (n, n)
+
+    def matrix(self, H_nz, J_nz, diag) -> sps.csc_matrix:
+        """``diag``: the diagonal (Sigma_x, then -Sigma_g^-1) in the original order."""
+        vals = np.concatenate([H_nz, H_nz[self.off], J_nz, J_nz, diag])
+        data = np.bincount(self.inverse, weights=vals, minlength=self.indices.size)
+        return sps.csc_matrix((data, self.indices, self.indptr), shape=self.shape)
 
 
 class _Permuted:
@@ -52,11 +108,15 @@ class RegularisationSensitivity:
     def __init__(self, tr, derivs: dict):
         self.tr = tr
         self._derivs = derivs
+        self._hess = _Eval(derivs["hess_lag"])
+        self._jac = _Eval(derivs["jac_g"])
+        self._dp = _Eval(derivs["_dp"])
+        self._patterns: dict = {}
 
     def _mixed(self, x, p, lam_g):
         """d(grad_x L)/dp (7N x np) and dg/dp (8N x np), through the 3 car-aero values."""
         N = self.tr.N
-        Lxa, ga, a_p = (np.array(ca.DM(m).full()) for m in self._derivs["_dp"](x, p, 1.0, lam_g))
+        Lxa, ga, a_p = (self._dp.dense(i, v) for i, v in enumerate(self._dp(x, p, 1.0, lam_g)))
         return blocks_to_rows(Lxa, 7, N) @ a_p, blocks_to_rows(ga, 8, N) @ a_p
 
     def grad_R(self, x: np.ndarray) -> np.ndarray:
@@ -69,6 +129,33 @@ class RegularisationSensitivity:
                 g[row] = 2 * r * (2 * u - np.roll(u, 1) - np.roll(u, -1))
         return g.ravel(order="F")
 
+    def _node_order(self) -> np.ndarray | None:
+        """Node by node (7 variables, then the node's 5 defects and 3 path rows): a banded matrix
+        with the periodic corner, which SuperLU factorises in this order faster than after its own
+        column ordering (measured 42 against 58 ms at 1550 nodes).  None for the simultaneous
+        NLP, whose design columns are dense: SuperLU's own ordering there."""
+        N = self.tr.N
+        if self._hess.f.sparsity_out(0).size1() != 7 * N:
+            return None
+        return np.concatenate([np.arange(7 * N).reshape(N, 7), 7 * N + np.arange(8 * N).reshape(N, 8)],
+                              axis=1).ravel()
+
+    def _matrix(self, x, p, lam_g, lam_x, ordered: bool) -> sps.csc_matrix:
+        tr = self.tr
+        order = self._node_order() if ordered else None
+        key = order is not None
+        if key not in self._patterns:
+            self._patterns[key] = _KKTPattern(self._hess.f.sparsity_out(0), self._jac.f.sparsity_out(1), order)
+        (H,) = self._hess(x, p, 1.0, lam_g)
+        g, J = self._jac(x, p)
+        tiny = 1e-300
+        dist_x = np.where(lam_x < 0, x - tr.lbx, tr.ubx - x)
+        sig_x = np.abs(lam_x) / np.maximum(dist_x, tiny)
+        eq = tr.lbg == tr.ubg
+        dist_g = np.where(lam_g < 0, g - tr.lbg, tr.ubg - g)
+        inv_sig_g = np.where(eq, 0.0, np.maximum(dist_g, 0.0) / np.maximum(np.abs(lam_g), tiny))
+        return self._patterns[key].matrix(H, J, np.concatenate([sig_x, -inv_sig_g]))
+
     def kkt_matrix(self, x, p, lam_g, lam_x) -> sps.csc_matrix:
         """The primal-dual KKT matrix at the final interior-point iterate, as sIPOPT uses it.
 
@@ -77,32 +164,15 @@ class RegularisationSensitivity:
         inactive row decouples, an active one acts as an equality): no active-set
         threshold.
         """
-        tr = self.tr
-        H = _csc(self._derivs["hess_lag"](x, p, 1.0, lam_g))
-        H = H + sps.triu(H, 1).T
-        g, Jg = self._derivs["jac_g"](x, p)
-        g = np.array(ca.DM(g)).ravel()
-        Jg = _csc(Jg)
-        tiny = 1e-300
-        dist_x = np.where(lam_x < 0, x - tr.lbx, tr.ubx - x)
-        sig_x = np.abs(lam_x) / np.maximum(dist_x, tiny)
-        eq = tr.lbg == tr.ubg
-        dist_g = np.where(lam_g < 0, g - tr.lbg, tr.ubg - g)
-        inv_sig_g = np.where(eq, 0.0, np.maximum(dist_g, 0.0) / np.maximum(np.abs(lam_g), tiny))
-        return sps.bmat([[H + sps.diags(sig_x), Jg.T], [Jg, sps.diags(-inv_sig_g)]], format="csc")
+        return self._matrix(x, p, lam_g, lam_x, ordered=False)
 
     def _kkt(self, x, p, lam_g, lam_x):
-        """The factorised :meth:`kkt_matrix` (an object with ``solve``)."""
-        K = self.kkt_matrix(x, p, lam_g, lam_x)
-        N = self.tr.N
-        if x.size != 7 * N:  # the simultaneous NLP's design columns: SuperLU's own ordering
-            return spla.splu(K)
-        # node by node (7 variables, then the node's 5 defects and 3 path rows): a banded
-        # matrix with the periodic corner, which SuperLU factorises in this order faster than
-        # after its own column ordering (measured 42 against 58 ms at 1550 nodes)
-        order = np.concatenate([np.arange(7 * N).reshape(N, 7), 7 * N + np.arange(8 * N).reshape(N, 8)],
-                               axis=1).ravel()
-        return _Permuted(spla.splu(K[order][:, order].tocsc(), permc_spec="NATURAL"), order)
+        """The factorised :meth:`kkt_matrix` (an object with ``solve``), node by node where it can."""
+        order = self._node_order()
+        if order is None:
+            return spla.splu(self.kkt_matrix(x, p, lam_g, lam_x))
+        K = self._matrix(x, p, lam_g, lam_x, ordered=True)
+        return _Permuted(spla.splu(K, permc_spec="NATURAL"), order)
 
     def analyse(self, x, p, lam_g, lam_x, hessian: bool = False):
         """``(dR*/dp, d2J*/dp2 or None)`` from one factorisation of the KKT matrix.
@@ -112,9 +182,7 @@ class RegularisationSensitivity:
         regularisation's second-order share), for Newton steps on the design.
         """
         lu = self._kkt(x, p, lam_g, lam_x)
-        Lxa, ga, a_p = (np.array(ca.DM(m).full()) for m in self._derivs["_dp"](x, p, 1.0, lam_g))
-        N = self.tr.N
-        B = np.vstack([blocks_to_rows(Lxa, 7, N) @ a_p, blocks_to_rows(ga, 8, N) @ a_p])
+        B = np.vstack(self._mixed(x, p, lam_g))
         y = lu.solve(np.concatenate([self.grad_R(x), np.zeros(B.shape[0] - x.size)]))
         dR = -(y @ B)
         if not hessian:

@@ -1,16 +1,21 @@
 """Racing the first two cold guesses in two worker processes (ocp/race.py)."""
+import json
 import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import casadi as ca
-import numpy as np
 import pytest
 
 from ocp import race
-from ocp.solve import OK_STATUSES, IpoptSettings, LapOCP
-from tracks import load_track
+from ocp.solve import OK_STATUSES
 
-pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="racing needs fork")
+# the fake solvers' workers only sleep and send: a fork of this process (which may have imported
+# JAX, and JAX warns about any fork) is safe for them
+pytestmark = [pytest.mark.skipif(not hasattr(os, "fork"), reason="racing needs fork"),
+              pytest.mark.filterwarnings("ignore:os.fork\\(\\) was called:RuntimeWarning")]
 
 
 class FakeSolver:
@@ -81,22 +86,43 @@ def test_race_possible_respects_settings_and_environment(monkeypatch):
     assert race.race_possible(None, 0) is False
     monkeypatch.delenv(race.ENV)
     assert race.race_possible(None, 3) is False  # Ipopt output requested: one log, not two
+    monkeypatch.setitem(sys.modules, "jax", object())  # JAX's threads: no fork
+    assert race.race_possible(None, 0) is False
+    monkeypatch.delitem(sys.modules, "jax")
     assert race.race_possible(None, 0) is (race.usable_cores() >= 2)
 
 
+RACED = """
+import json, sys
+sys.path.insert(0, {root!r})
+from ocp.solve import IpoptSettings, LapOCP
+from tracks import load_track
+track = load_track("synthetic-3100")
+seq = LapOCP(track, ds=8.0, ipopt=IpoptSettings(race=False)).solve()
+ocp = LapOCP(track, ds=8.0)  # the default: raced on two cores
+raced = ocp.solve()
+again = ocp.solve(warm=True)
+out = {{k: [r.lap_time, r.dT_dtheta.tolist(), r.iterations, r.attempts] for k, r in
+       (("seq", seq), ("raced", raced), ("again", again))}}
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.skipif(race.usable_cores() < 2, reason="racing needs two cores")
 def test_a_raced_cold_solve_equals_the_sequential_one():
-    track = load_track("synthetic-3100")
-    seq = LapOCP(track, ds=8.0, ipopt=IpoptSettings(race=False)).solve()
-    ocp = LapOCP(track, ds=8.0, ipopt=IpoptSettings(race=True))
-    raced = ocp.solve()
-    assert [a["friction_margin"] for a in raced.attempts] == [0.9, 0.75]
-    assert all(a["raced"] for a in raced.attempts)
-    winner = [a for a in raced.attempts if a["status"] in OK_STATUSES]
-    assert len(winner) >= 1 and raced.iterations == min(a["iterations"] for a in winner)
-    if raced.attempts[0]["status"] in OK_STATUSES and raced.attempts[0]["iterations"] <= raced.iterations:
+    """In a fresh process (this one may have imported JAX, whose threads make a fork unsafe)."""
+    root = str(Path(__file__).resolve().parents[1])
+    out = subprocess.run([sys.executable, "-c", RACED.format(root=root)], capture_output=True, text=True,
+                         check=True, timeout=300)
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    (T_seq, g_seq, _, _), (T, g, iterations, attempts), (T_again, _, it_again, _) = (
+        res["seq"], res["raced"], res["again"])
+    assert [a["friction_margin"] for a in attempts] == [0.9, 0.75]
+    assert all(a["raced"] for a in attempts)
+    winners = [a for a in attempts if a["status"] in OK_STATUSES]
+    assert winners and iterations == min(a["iterations"] for a in winners)
+    if attempts[0]["status"] in OK_STATUSES and attempts[0]["iterations"] <= iterations:
         # the first guess won: the very same solution as the sequential solve
-        assert raced.lap_time == seq.lap_time
-        np.testing.assert_array_equal(raced.dT_dtheta, seq.dT_dtheta)
+        assert T == T_seq and g == g_seq
     # the winner's primal-dual point is kept: a warm re-solve from it takes few iterations
-    again = ocp.solve(warm=True)
-    assert again.iterations <= 3 and abs(again.lap_time - raced.lap_time) < 1e-6
+    assert it_again <= 3 and abs(T_again - T) < 1e-6
