@@ -61,8 +61,9 @@ class _Eval:
 
 class _KKTPattern:
     """The sparsity of the KKT matrix ``[[H + Sigma_x, J'], [J, -Sigma_g^-1]]`` in a given order,
-    worked out once: each evaluation then fills the CSC data by one ``bincount`` of the Hessian,
-    Jacobian and diagonal values (no sparse-matrix algebra per solve)."""
+    worked out once: each evaluation then only gathers the Hessian, Jacobian and diagonal values
+    into CSC order (no sparse-matrix algebra per solve).  ``Sigma_x`` is added onto the Hessian's
+    diagonal entries, so no position is listed twice."""
 
     def __init__(self, spH: ca.Sparsity, spJ: ca.Sparsity, order: np.ndarray | None = None):
         nx, ng = spH.size1(), spJ.size1()
@@ -70,23 +71,30 @@ class _KKTPattern:
         hr, hc = (np.asarray(v, np.int64) for v in spH.get_triplet())
         jr, jc = (np.asarray(v, np.int64) for v in spJ.get_triplet())
         self.off = hr != hc  # strictly upper Hessian entries, mirrored below the diagonal
-        d = np.arange(n, dtype=np.int64)
-        rows = np.concatenate([hr, hc[self.off], nx + jr, jc, d])
-        cols = np.concatenate([hc, hr[self.off], jc, nx + jr, d])
+        self.hdiag = np.full(nx, -1, np.int64)  # the Hessian nonzero on each variable's diagonal
+        self.hdiag[hr[~self.off]] = np.nonzero(~self.off)[0]
+        self.has_diag = self.hdiag >= 0
+        self.missing = np.nonzero(~self.has_diag)[0]  # variables without one: listed on their own
+        dg = nx + np.arange(ng, dtype=np.int64)
+        rows = np.concatenate([hr, hc[self.off], nx + jr, jc, self.missing, dg])
+        cols = np.concatenate([hc, hr[self.off], jc, nx + jr, self.missing, dg])
         if order is not None:  # position of every original row/column in the new order
             pos = np.empty(n, np.int64)
             pos[order] = np.arange(n)
             rows, cols = pos[rows], pos[cols]
-        keys, self.inverse = np.unique(cols * n + rows, return_inverse=True)
-        self.indices = (keys % n).astype(np.int32)
-        self.indptr = np.searchsorted(keys // n, np.arange(n + 1)).astype(np.int32)
-        self.shape = (n, n)
+        m = rows.size
+        M = sps.coo_matrix((np.arange(1, m + 1, dtype=float), (rows, cols)), shape=(n, n)).tocsc()
+        if M.nnz != m:
+            raise AssertionError("the KKT pattern lists a position twice")
+        self.gather = M.data.astype(np.int64) - 1  # CSC position -> listed entry
+        self.indices, self.indptr, self.shape = M.indices, M.indptr, (n, n)
 
-    def matrix(self, H_nz, J_nz, diag) -> sps.csc_matrix:
-        """``diag``: the diagonal (Sigma_x, then -Sigma_g^-1) in the original order."""
-        vals = np.concatenate([H_nz, H_nz[self.off], J_nz, J_nz, diag])
-        data = np.bincount(self.inverse, weights=vals, minlength=self.indices.size)
-        return sps.csc_matrix((data, self.indices, self.indptr), shape=self.shape)
+    def matrix(self, H_nz, J_nz, sig_x, diag_g) -> sps.csc_matrix:
+        """``sig_x``: Sigma_x, ``diag_g``: -Sigma_g^-1, both in the original order."""
+        Hd = H_nz.copy()
+        Hd[self.hdiag[self.has_diag]] += sig_x[self.has_diag]
+        vals = np.concatenate([Hd, H_nz[self.off], J_nz, J_nz, sig_x[self.missing], diag_g])
+        return sps.csc_matrix((vals[self.gather], self.indices, self.indptr), shape=self.shape)
 
 
 class _Permuted:
@@ -154,7 +162,7 @@ class RegularisationSensitivity:
         eq = tr.lbg == tr.ubg
         dist_g = np.where(lam_g < 0, g - tr.lbg, tr.ubg - g)
         inv_sig_g = np.where(eq, 0.0, np.maximum(dist_g, 0.0) / np.maximum(np.abs(lam_g), tiny))
-        return self._patterns[key].matrix(H, J, np.concatenate([sig_x, -inv_sig_g]))
+        return self._patterns[key].matrix(H, J, sig_x, -inv_sig_g)
 
     def kkt_matrix(self, x, p, lam_g, lam_x) -> sps.csc_matrix:
         """The primal-dual KKT matrix at the final interior-point iterate, as sIPOPT uses it.
