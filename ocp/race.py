@@ -6,17 +6,18 @@ converges in 30 iterations or in 300 (Catalunya at ds 2.5: 140 iterations from
 the margin 0.9, 32 from 0.75; Austin at ds 3: 63 and 111).  :meth:`LapOCP._cold`
 therefore tries a sequence of guesses, each with a budget.  On a machine with
 a free core the first two guesses of that sequence are not tried one after the
-other but at the same time, each in a forked worker process (CasADi holds the
-GIL, so threads would not run in parallel), and the parent keeps the better.
+other but at the same time: the first in this process, the second in a forked
+worker process (CasADi holds the GIL, so a thread would not run in parallel).
 
-The result does not depend on which worker happens to finish first: the winner
-is the guess that converges in the fewest Ipopt iterations, ties going to the
-earlier guess of the sequence.  Each worker publishes its iteration count in
-shared memory (an Ipopt iteration callback), so once one guess has converged
-in k iterations the other runs on only until it has taken k iterations or
-converged in fewer; then it is killed.  The attempts of the race are returned
-in sequence order, each with its status and iterations, the loser's as
-``"stopped: the other guess converged in fewer iterations"``.
+The result does not depend on which one happens to finish first: the winner is
+the guess that converges in the fewest Ipopt iterations, ties going to the
+earlier guess of the sequence.  Both publish their iteration counts, and their
+final counts once converged, in shared memory (:class:`Board`, written by an
+Ipopt iteration callback), and a solve stops itself (Ipopt's
+User_Requested_Stop) as soon as it can no longer win: once the other guess has
+converged in fewer iterations, or in as many and comes first.  The attempts of
+the race are returned in sequence order, each with its status and iterations,
+the loser's as ``"stopped: the other guess converged in fewer iterations"``.
 
 Racing is on by default when it can help and cannot hurt: two or more usable
 cores, the main thread of a process that is not a daemon (pool workers are, and
@@ -60,14 +61,40 @@ def race_possible(setting: bool | None, print_level: int) -> bool:
             and "jax" not in sys.modules)  # JAX runs threads of its own: forking it is unsafe
 
 
+class Board:
+    """Shared memory of a race (allocated before the fork): ``counts[i]``, the iteration entry i
+    is at; ``finals[i]``, its iteration count once it has converged (-1 running, -2 ended
+    without converging)."""
+
+    def __init__(self, n: int):
+        ctx = mp.get_context("fork")
+        self.n = n
+        self.counts = ctx.RawArray("l", n)
+        self.finals = ctx.RawArray("l", n)
+
+    def reset(self) -> None:
+        for i in range(self.n):
+            self.counts[i], self.finals[i] = -1, -1
+
+    def beaten(self, i: int, at: int | None = None) -> bool:
+        """Entry i (at iteration ``at``, default its count) can no longer win: another entry has
+        converged in fewer iterations, or in as many and comes earlier in the sequence."""
+        c = self.counts[i] if at is None else at
+        for j in range(self.n):
+            k = self.finals[j]
+            if j != i and k >= 0 and (c > k or (c == k and j < i)):
+                return True
+        return False
+
+
 class IterationCounter(ca.Callback):
-    """Ipopt iteration callback that writes the number of the current iteration into
-    ``counts[slot]`` (shared memory set before the fork); never stops the solve."""
+    """Ipopt iteration callback of a race entry: counts the iterations in ``board.counts[slot]``
+    and stops the solve (Ipopt's User_Requested_Stop) once the entry can no longer win."""
 
     def __init__(self, name: str, nx: int, ng: int, np_: int):
         ca.Callback.__init__(self)
         self.nx, self.ng, self.np = nx, ng, np_
-        self.counts = None
+        self.board: Board | None = None
         self.slot = 0
         self.construct(name, {})
 
@@ -89,47 +116,75 @@ class IterationCounter(ca.Callback):
         return ca.Sparsity.dense(size, 1)
 
     def eval(self, arg):
-        if self.counts is not None:
-            self.counts[self.slot] += 1  # the first call is iteration 0
-        return [0]
+        b = self.board
+        if b is None:
+            return [0]
+        b.counts[self.slot] += 1  # the first call is iteration 0
+        return [1 if b.beaten(self.slot) else 0]
 
 
-def _worker(conn, solver, args, guess, counts, slot):
-    """In the forked child: solve from ``guess()``, send ``(sol, stats)`` or an error text."""
+def _solve(solver, args, guess):
+    sol = solver(**dict(args, x0=guess()))
+    return sol, dict(solver.stats())
+
+
+def _attempt(info: dict, stats: dict, ok_statuses) -> dict:
+    status = stats.get("return_status", "unknown")
+    if status == "User_Requested_Stop":
+        status = STOPPED
+    return dict(info, status=status, iterations=int(stats.get("iter_count", 0)))
+
+
+def _worker(conn, solver, args, guess, board, slot, ok_statuses):
+    """In the forked child: solve from ``guess()``, post the outcome on the board, send
+    ``(sol, stats)`` or an error text."""
     try:
-        counts[slot] = -1
-        sol = solver(**dict(args, x0=guess()))
-        stats = dict(solver.stats())
+        sol, stats = _solve(solver, args, guess)
+        ok = stats.get("return_status") in ok_statuses
+        # on the board before the send: a full pipe blocks until the parent reads
+        board.finals[slot] = int(stats.get("iter_count", 0)) if ok else -2
         keep = {k: v for k, v in stats.items() if isinstance(v, (str, int, float, bool))}
         conn.send(("ok", {k: ca.DM(sol[k]) for k in SOL_KEYS if k in sol}, keep))
     except BaseException:  # report anything, the parent decides
+        board.finals[slot] = -2
         conn.send(("error", traceback.format_exc(), {}))
     finally:
         conn.close()
 
 
-def race(entries, args, counts, ok_statuses, poll_s: float = 0.005):
-    """Run ``entries`` = [(solver, guess, attempt_info), ...] at once, one forked process each.
+def race(entries, args, board: Board, ok_statuses, poll_s: float = 0.005):
+    """Run ``entries`` = [(solver, guess, attempt_info), ...] at once: entry 0 in this process,
+    the others in one forked process each.
 
-    ``solver`` must have been built with an :class:`IterationCounter` whose ``counts`` is the
-    shared array ``counts`` and whose ``slot`` is the entry's index.  Returns ``(winner, results)``:
+    Each ``solver`` must have been built with an :class:`IterationCounter` whose ``board`` is
+    ``board`` and whose ``slot`` is the entry's index.  Returns ``(winner, results)``:
     ``results[i] = (sol or None, stats, attempt)`` in entry order, ``winner`` the index of the
     converged entry with the fewest iterations (ties: the lower index) or None.
     """
     ctx = mp.get_context("fork")
-    procs, conns = [], []
-    for i, (solver, guess, _) in enumerate(entries):
-        counts[i] = -1
-        recv, send = ctx.Pipe(duplex=False)
-        p = ctx.Process(target=_worker, args=(send, solver, args, guess, counts, i), daemon=True)
-        p.start()
-        send.close()
-        procs.append(p)
-        conns.append(recv)
+    board.reset()
+    procs, conns = {}, {}
     results: list = [None] * len(entries)
-    pending = {conns[i]: i for i in range(len(entries))}
     best = None  # (iterations, index) of the best converged entry so far
     try:
+        for i in range(1, len(entries)):
+            solver, guess, _ = entries[i]
+            recv, send = ctx.Pipe(duplex=False)
+            p = ctx.Process(target=_worker, args=(send, solver, args, guess, board, i, ok_statuses),
+                            daemon=True)
+            p.start()
+            send.close()
+            procs[i], conns[i] = p, recv
+        # entry 0 here: no fork or transfer for the first guess, which wins most races
+        sol, stats = _solve(entries[0][0], args, entries[0][1])
+        attempt = _attempt(entries[0][2], stats, ok_statuses)
+        if attempt["status"] in ok_statuses:
+            board.finals[0] = attempt["iterations"]
+            best = (attempt["iterations"], 0)
+        else:
+            board.finals[0] = -2
+        results[0] = (None if attempt["status"] == STOPPED else sol, stats, attempt)
+        pending = {conns[i]: i for i in conns}
         while pending:
             ready = wait(list(pending), timeout=poll_s if best is not None else None)
             for c in ready:
@@ -139,37 +194,29 @@ def race(entries, args, counts, ok_statuses, poll_s: float = 0.005):
                 except EOFError:
                     procs[i].join(1.0)
                     kind, sol, stats = "error", f"the worker died (exit code {procs[i].exitcode})", {}
-                attempt = dict(entries[i][2])
                 if kind == "ok":
-                    status = stats.get("return_status", "unknown")
-                    attempt.update(status=status, iterations=int(stats.get("iter_count", 0)))
-                    results[i] = (sol, stats, attempt)
-                    if status in ok_statuses and (best is None or (attempt["iterations"], i) < best):
+                    attempt = _attempt(entries[i][2], stats, ok_statuses)
+                    results[i] = (None if attempt["status"] == STOPPED else sol, stats, attempt)
+                    if attempt["status"] in ok_statuses and (best is None or (attempt["iterations"], i) < best):
                         best = (attempt["iterations"], i)
                 else:
-                    attempt.update(status=f"worker failed: {sol.strip().splitlines()[-1]}", iterations=0)
+                    attempt = dict(entries[i][2], status=f"worker failed: {sol.strip().splitlines()[-1]}",
+                                   iterations=0)
                     results[i] = (None, {"return_status": attempt["status"]}, attempt)
-            if best is not None:
-                # a running entry can still win only while it has taken fewer iterations than the best
-                # (or as many, if it comes earlier in the sequence)
-                for c, i in list(pending.items()):
-                    done = int(counts[i])
-                    if done > best[0] or (done == best[0] and i > best[1]):
-                        procs[i].kill()
-                        procs[i].join()
-                        pending.pop(c)
-                        attempt = dict(entries[i][2], status=STOPPED, iterations=max(done, 0))
-                        results[i] = (None, {"return_status": STOPPED}, attempt)
+            # a running entry that can no longer win is stopped now (its callback would stop it at
+            # its next iteration)
+            for c, i in list(pending.items()):
+                if board.beaten(i):
+                    procs[i].kill()
+                    procs[i].join()
+                    pending.pop(c)
+                    attempt = dict(entries[i][2], status=STOPPED, iterations=max(int(board.counts[i]), 0))
+                    results[i] = (None, {"return_status": STOPPED}, attempt)
     finally:
-        for p in procs:
+        for p in procs.values():
             if p.is_alive():
                 p.kill()
             p.join()
-        for c in conns:
+        for c in conns.values():
             c.close()
     return (best[1] if best is not None else None), results
-
-
-def shared_counts(n: int):
-    """A shared array of ``n`` iteration counters (allocated before the fork)."""
-    return mp.get_context("fork").RawArray("l", n)

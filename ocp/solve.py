@@ -142,7 +142,7 @@ class LapOCP:
         self._warm_solver = None
         self._budget = None  # the cold solver with the restart budget, built on first need
         self._racers: dict = {}  # the race's solvers, built on first need (see ocp.race)
-        self._race_counts = None
+        self._race_board = None
         self._out_fun, self._out_keys = node_outputs(self.car)
         self._last: Warm | None = None
         self.build_s = time.perf_counter() - t0
@@ -290,7 +290,7 @@ class LapOCP:
             entries = [(self._racer(k, last=len(margins) == k + 1),
                         (lambda m=m: self.initial_guess(theta, friction_margin=m)),
                         {"friction_margin": m, "raced": True}) for k, m in enumerate(margins[:2])]
-            win, results = _race.race(entries, args, self._race_counts, OK_STATUSES)
+            win, results = _race.race(entries, args, self._race_board, OK_STATUSES)
             attempts = [a for _, _, a in results]
             if win is not None:
                 sol, stats, _ = results[win]
@@ -324,11 +324,11 @@ class LapOCP:
         """Race entry k's solver: the budget solver's options (no budget if ``last``) and an
         iteration counter in slot k of the shared counts."""
         if (k, last) not in self._racers:
-            if self._race_counts is None:
-                self._race_counts = _race.shared_counts(2)
+            if self._race_board is None:
+                self._race_board = _race.Board(2)
             nx, ng = self.tr.nlp["x"].numel(), self.tr.nlp["g"].numel()
             cb = _race.IterationCounter(f"lap_race_counter_{k}", nx, ng, self.tr.nlp["p"].numel())
-            cb.counts, cb.slot = self._race_counts, k
+            cb.board, cb.slot = self._race_board, k
             o = dict(self._opts, iteration_callback=cb)
             if not last:
                 o["ipopt"] = dict(o["ipopt"], max_iter=int(self.ipopt.restart_after))

@@ -19,46 +19,55 @@ pytestmark = [pytest.mark.skipif(not hasattr(os, "fork"), reason="racing needs f
 
 
 class FakeSolver:
-    """Stands in for an Ipopt solver: takes ``iterations`` steps of ``dt`` seconds, counting them in
-    the shared counts like the iteration callback, then ends with ``status`` (or raises / dies)."""
+    """Stands in for an Ipopt solver with the race's iteration callback: takes ``iterations``
+    steps of ``dt`` seconds, counting them on the board and stopping once beaten, then ends with
+    ``status`` (or raises / dies)."""
 
-    def __init__(self, iterations, dt, status="Solve_Succeeded", counts=None, slot=0, fail=None):
+    def __init__(self, iterations, dt, status="Solve_Succeeded", board=None, slot=0, fail=None):
         self.iterations, self.dt, self.status, self.fail = iterations, dt, status, fail
-        self.counts, self.slot = counts, slot
+        self.board, self.slot = board, slot
+        self._stats = {}
 
     def __call__(self, **args):
-        for _ in range(self.iterations + 1):  # iteration 0 is the start
-            self.counts[self.slot] += 1
+        for k in range(self.iterations + 1):  # iteration 0 is the start
+            self.board.counts[self.slot] += 1
+            if self.board.beaten(self.slot):
+                self._stats = {"return_status": "User_Requested_Stop", "iter_count": k}
+                return {"x": ca.DM([float(self.slot)]), "f": ca.DM(1.0)}
             time.sleep(self.dt)
         if self.fail == "raise":
             raise RuntimeError("the fake solver broke")
         if self.fail == "die":
             os._exit(3)
+        self._stats = {"return_status": self.status, "iter_count": self.iterations}
         return {"x": ca.DM([float(self.slot)]), "f": ca.DM(1.0)}
 
     def stats(self):
-        return {"return_status": self.status, "iter_count": self.iterations}
+        return self._stats
 
 
 def run(specs):
-    counts = race.shared_counts(len(specs))
-    entries = [(FakeSolver(*s[:2], **s[2] if len(s) > 2 else {}, counts=counts, slot=i),
+    board = race.Board(len(specs))
+    entries = [(FakeSolver(*s[:2], **s[2] if len(s) > 2 else {}, board=board, slot=i),
                 (lambda: None), {"friction_margin": 0.9 - 0.15 * i, "raced": True})
                for i, s in enumerate(specs)]
-    return race.race(entries, {}, counts, OK_STATUSES, poll_s=0.001)
+    return race.race(entries, {}, board, OK_STATUSES, poll_s=0.001)
 
 
 def test_the_fewest_iterations_win_not_the_first_to_finish():
-    # entry 1 finishes first (fast iterations) but needs more of them: entry 0 wins
+    # the worker (entry 1) finishes first, with fast iterations, but needs more of them: entry 0 wins
     win, res = run([(6, 0.03), (9, 0.002)])
     assert win == 0
     assert float(res[0][0]["x"]) == 0.0 and res[0][2]["iterations"] == 6
     assert res[1][2]["status"] == "Solve_Succeeded" and res[1][2]["iterations"] == 9
-    # entry 1 needs fewer iterations: it wins, and entry 0 is stopped once it has taken more
+    # the worker needs fewer iterations: it wins, and entry 0 stops itself once it has taken more
     win, res = run([(40, 0.01), (5, 0.005)])
     assert win == 1 and float(res[1][0]["x"]) == 1.0
-    assert res[0][2]["status"] == race.STOPPED and 5 <= res[0][2]["iterations"] < 40
-    assert res[0][0] is None
+    assert res[0][2]["status"] == race.STOPPED and 5 < res[0][2]["iterations"] < 40
+    # entry 0 converges first: the slower worker is stopped as soon as it has taken as many
+    win, res = run([(5, 0.001), (30, 0.02)])
+    assert win == 0 and res[1][2]["status"] == race.STOPPED and res[1][0] is None
+    assert res[1][2]["iterations"] <= 6
 
 
 def test_a_tie_goes_to_the_earlier_guess():
@@ -67,11 +76,11 @@ def test_a_tie_goes_to_the_earlier_guess():
 
 
 def test_failures_of_a_worker_are_reported_and_the_other_wins():
-    win, res = run([(3, 0.001, {"fail": "raise"}), (8, 0.002)])
-    assert win == 1
-    assert res[0][2]["status"].startswith("worker failed: RuntimeError: the fake solver broke")
-    win, res = run([(3, 0.001, {"fail": "die"}), (8, 0.002)])
-    assert win == 1 and "the worker died (exit code 3)" in res[0][2]["status"]
+    win, res = run([(8, 0.002), (3, 0.001, {"fail": "raise"})])
+    assert win == 0
+    assert res[1][2]["status"].startswith("worker failed: RuntimeError: the fake solver broke")
+    win, res = run([(8, 0.002), (3, 0.001, {"fail": "die"})])
+    assert win == 0 and "the worker died (exit code 3)" in res[1][2]["status"]
     # a solve that ends without converging is no winner either
     win, res = run([(4, 0.001, {"status": "Maximum_Iterations_Exceeded"}), (6, 0.002)])
     assert win == 1 and res[0][2]["status"] == "Maximum_Iterations_Exceeded"
