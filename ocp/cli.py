@@ -125,7 +125,8 @@ def _solve_text(d: dict) -> str:
         f"{d['track']}: lap time {d['lap_time_s']:.3f} s  (aero {d['aero_model']}, ds {d['ds_m']:.2f} m, "
         f"{d['n_nodes']} nodes)",
         f"Ipopt {d['status']} in {d['iterations']} iterations"
-        + (f" ({d['cold_attempts']} cold guesses tried)" if d.get("cold_attempts", 1) > 1 else "")
+        + (f" ({d['cold_attempts']} cold guesses {'raced on two cores' if d.get('cold_raced') else 'tried'})"
+           if d.get("cold_attempts", 1) > 1 else "")
         + f", {d['solve_wall_s']:.2f} s wall; "
         f"top speed {d['v_max_kmh']:.1f} km/h",
         f"car CLA {d['car_aero']['CLA']:.3f} m^2, CDA {d['car_aero']['CDA']:.3f} m^2, "

@@ -50,6 +50,7 @@ class LapResult:
             "status": self.status,
             "iterations": self.iterations,
             "cold_attempts": len(self.attempts),
+            "cold_raced": any(a.get("raced") for a in self.attempts),
             "solve_wall_s": self.solve_wall_s,
             "n_nodes": self.n_nodes,
             "v_max_kmh": self.v_max_kmh,
