@@ -279,6 +279,35 @@ def test_qss_profile_respects_the_braking_limit_everywhere(s3100):
         assert np.all(q.v <= q.v_cap + 1e-9)
 
 
+def test_qss_scalar_sweep_step_equals_the_vectorised_limits_bit_for_bit():
+    """The sweeps' scalar acceleration (Python floats, for speed) is the arithmetic of
+    long_force_limits/resistance on numpy scalars (as the sweeps called them before), to the
+    last bit, at random speeds, curvatures, margins and aero (slow corners, the power limit, the
+    traction cap, grip exhausted); on whole arrays it agrees to round-off (numpy squares arrays by
+    multiplication, scalars by pow)."""
+    from ocp.params import default_car
+    from ocp.qss import _scalar_accel, long_force_limits, resistance
+
+    car = default_car()
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        CLA, CDA, beta, margin = rng.uniform(1, 6), rng.uniform(0.5, 2), rng.uniform(0.3, 0.55), rng.uniform(0.5, 1)
+        v = rng.uniform(0.5, 100.0, 200)
+        k = rng.choice([-1, 1], 200) * 10.0 ** rng.uniform(-5, -0.7, 200)
+        acc = _scalar_accel(car, CLA, CDA, beta, margin)
+        fwd = np.array([acc(float(vi), float(ki), True) for vi, ki in zip(v, k)])
+        bwd = np.array([acc(float(vi), float(ki), False) for vi, ki in zip(v, k)])
+        ref = np.array([[(d - r) / car.mass, (b + r) / car.mass] for d, b, r in (
+            long_force_limits(car, vi, ki, CLA, CDA, beta, margin) + (resistance(car, vi, CLA, CDA),)
+            for vi, ki in zip(v, k))])
+        np.testing.assert_array_equal(fwd, ref[:, 0])
+        np.testing.assert_array_equal(bwd, ref[:, 1])
+        drive, brake = long_force_limits(car, v, k, CLA, CDA, beta, margin)
+        res = resistance(car, v, CLA, CDA)
+        np.testing.assert_allclose(fwd, (drive - res) / car.mass, rtol=1e-14, atol=1e-12)
+        np.testing.assert_allclose(bwd, (brake + res) / car.mass, rtol=1e-14, atol=1e-12)
+
+
 @pytest.mark.slow
 def test_mesh_convergence(s3100):
     T2 = LapOCP(s3100, ds=2.0).solve().lap_time
