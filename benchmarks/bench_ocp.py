@@ -110,12 +110,12 @@ def main(argv=None):
                     " resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss/1024)")
             out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
             t, n, it, mb, mb_child = out.stdout.split()
-            # a raced solve runs in two forked workers beside the parent: the peak is at most
-            # the parent's plus twice the larger worker's (shared pages counted twice)
-            mb = float(mb) + 2 * float(mb_child)
+            # a raced solve runs its second guess in a forked worker beside the parent: the peak
+            # is at most the parent's plus the worker's (shared pages counted twice)
+            mb = float(mb) + float(mb_child)
             rows.append((ds, float(t), int(n), int(it), mb))
             print(f"  ds={ds}: N={n}, {t[:5]} s, {it} it, peak memory <= {mb:.0f} MB "
-                  f"(parent {mb - 2 * float(mb_child):.0f} MB + 2 x worker {float(mb_child):.0f} MB)")
+                  f"(parent {mb - float(mb_child):.0f} MB + worker {float(mb_child):.0f} MB)")
         N = np.array([r[2] for r in rows], float)
         T = np.array([r[1] for r in rows])
         IT = np.array([r[3] for r in rows], float)
