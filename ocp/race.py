@@ -37,7 +37,6 @@ import traceback
 from multiprocessing.connection import wait
 
 import casadi as ca
-import numpy as np
 
 STOPPED = "stopped: the other guess converged in fewer iterations"
 ENV = "WINGLAP_RACE"

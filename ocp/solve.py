@@ -56,7 +56,7 @@ class IpoptSettings:
     guess_margin: float = 0.9
     # warm starts: after this many iterations without convergence, solve cold instead (0: never)
     warm_fallback_after: int = 100
-    # race the first two cold guesses in two worker processes (None: when a core is free, see ocp.race)
+    # race the first two cold guesses on two cores (None: when a core is free, see ocp.race)
     race: bool | None = None
 
     def options(self) -> dict:
@@ -275,8 +275,8 @@ class LapOCP:
         tried; the last attempt runs to ``max_iter``.  ``stats["attempts"]``
         lists every attempt; ``iter_count`` is the total.
 
-        With a free core the first two guesses run at the same time, one worker
-        process each, and the one that converges in fewer iterations is kept
+        With a free core the first two guesses run at the same time, the second
+        in a forked worker process, and the one that converges in fewer iterations is kept
         (:mod:`ocp.race`); ``iter_count`` is then the winner's (plus those of any
         sequential attempts after a race that neither guess won).
         """
@@ -286,7 +286,7 @@ class LapOCP:
             margins = margins[:1]
         attempts, total, first = [], 0, 0
         if len(margins) >= 2 and _race.race_possible(self.ipopt.race, self.ipopt.print_level):
-            # the first two guesses at once, one worker process each; the fewest iterations win
+            # the first two guesses at once (the second in a forked worker); the fewest iterations win
             entries = [(self._racer(k, last=len(margins) == k + 1),
                         (lambda m=m: self.initial_guess(theta, friction_margin=m)),
                         {"friction_margin": m, "raced": True}) for k, m in enumerate(margins[:2])]
@@ -322,7 +322,7 @@ class LapOCP:
 
     def _racer(self, k: int, last: bool):
         """Race entry k's solver: the budget solver's options (no budget if ``last``) and an
-        iteration counter in slot k of the shared counts."""
+        iteration callback in slot k of the race's board (:class:`ocp.race.Board`)."""
         if (k, last) not in self._racers:
             if self._race_board is None:
                 self._race_board = _race.Board(2)
