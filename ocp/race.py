@@ -19,9 +19,9 @@ converged in fewer iterations, or in as many and comes first.  The attempts of
 the race are returned in sequence order, each with its status and iterations,
 the loser's as ``"stopped: the other guess converged in fewer iterations"``.
 
-Racing is on by default when it can help and cannot hurt: two or more usable
-cores, the main thread of a process that is not a daemon (pool workers are, and
-have their core each), ``fork`` available, JAX not imported (its threads make a
+Racing is on by default when it can help and cannot hurt: Linux (where a fork
+is safe), two or more usable cores, the main thread of a process that is not a
+daemon (pool workers are, and have their core each), JAX not imported (its threads make a
 fork unsafe), no Ipopt output requested, and the environment variable
 ``WINGLAP_RACE`` not ``0``.  The season's evaluators do not race (its tracks
 share the cores).
@@ -54,7 +54,8 @@ def race_possible(setting: bool | None, print_level: int) -> bool:
     """Whether a cold solve races its first two guesses (see the module text)."""
     if setting is not None:
         return bool(setting) and hasattr(os, "fork")
-    return (hasattr(os, "fork") and usable_cores() >= 2 and os.environ.get(ENV, "") != "0"
+    # Linux only by default: on macOS a fork of a process with system frameworks loaded may crash
+    return (sys.platform.startswith("linux") and usable_cores() >= 2 and os.environ.get(ENV, "") != "0"
             and threading.current_thread() is threading.main_thread()
             and not mp.current_process().daemon and print_level == 0
             and "jax" not in sys.modules)  # JAX runs threads of its own: forking it is unsafe

@@ -98,7 +98,9 @@ def test_race_possible_respects_settings_and_environment(monkeypatch):
     monkeypatch.setitem(sys.modules, "jax", object())  # JAX's threads: no fork
     assert race.race_possible(None, 0) is False
     monkeypatch.delitem(sys.modules, "jax")
-    assert race.race_possible(None, 0) is (race.usable_cores() >= 2)
+    assert race.race_possible(None, 0) is (race.usable_cores() >= 2 and sys.platform.startswith("linux"))
+    monkeypatch.setattr(sys, "platform", "darwin")
+    assert race.race_possible(None, 0) is False  # forced on only: race_possible(True, ...)
 
 
 RACED = """
