@@ -33,6 +33,7 @@ import multiprocessing as mp
 import os
 import sys
 import threading
+import time
 import traceback
 from multiprocessing.connection import wait
 
@@ -152,14 +153,15 @@ def _worker(conn, solver, args, guess, board, slot, ok_statuses):
         conn.close()
 
 
-def race(entries, args, board: Board, ok_statuses, poll_s: float = 0.005):
+def race(entries, args, board: Board, ok_statuses, poll_s: float = 0.005, stall_s: float = 300.0):
     """Run ``entries`` = [(solver, guess, attempt_info), ...] at once: entry 0 in this process,
     the others in one forked process each.
 
     Each ``solver`` must have been built with an :class:`IterationCounter` whose ``board`` is
     ``board`` and whose ``slot`` is the entry's index.  Returns ``(winner, results)``:
     ``results[i] = (sol or None, stats, attempt)`` in entry order, ``winner`` the index of the
-    converged entry with the fewest iterations (ties: the lower index) or None.
+    converged entry with the fewest iterations (ties: the lower index) or None.  A worker that
+    takes no Ipopt iteration for ``stall_s`` seconds is stopped and reported as stalled.
     """
     ctx = mp.get_context("fork")
     board.reset()
@@ -185,8 +187,9 @@ def race(entries, args, board: Board, ok_statuses, poll_s: float = 0.005):
             board.finals[0] = -2
         results[0] = (None if attempt["status"] == STOPPED else sol, stats, attempt)
         pending = {conns[i]: i for i in conns}
+        progress = {i: (int(board.counts[i]), time.monotonic()) for i in conns}
         while pending:
-            ready = wait(list(pending), timeout=poll_s if best is not None else None)
+            ready = wait(list(pending), timeout=poll_s if best is not None else 1.0)
             for c in ready:
                 i = pending.pop(c)
                 try:
@@ -205,13 +208,19 @@ def race(entries, args, board: Board, ok_statuses, poll_s: float = 0.005):
                     results[i] = (None, {"return_status": attempt["status"]}, attempt)
             # a running entry that can no longer win is stopped now (its callback would stop it at
             # its next iteration)
+            now = time.monotonic()
             for c, i in list(pending.items()):
-                if board.beaten(i):
+                done = int(board.counts[i])
+                if done != progress[i][0]:
+                    progress[i] = (done, now)
+                stalled = now - progress[i][1] > stall_s
+                if board.beaten(i) or stalled:
                     procs[i].kill()
                     procs[i].join()
                     pending.pop(c)
-                    attempt = dict(entries[i][2], status=STOPPED, iterations=max(int(board.counts[i]), 0))
-                    results[i] = (None, {"return_status": STOPPED}, attempt)
+                    status = f"worker stalled: no Ipopt iteration in {stall_s:g} s" if stalled else STOPPED
+                    attempt = dict(entries[i][2], status=status, iterations=max(done, 0))
+                    results[i] = (None, {"return_status": status}, attempt)
     finally:
         for p in procs.values():
             if p.is_alive():

@@ -88,6 +88,23 @@ def test_failures_of_a_worker_are_reported_and_the_other_wins():
     assert win is None
 
 
+def test_a_stalled_worker_is_stopped_and_reported():
+    board = race.Board(2)
+
+    class Hang(FakeSolver):
+        def __call__(self, **args):
+            self.board.counts[self.slot] += 1
+            time.sleep(60)
+
+    entries = [(FakeSolver(3, 0.001, status="Maximum_Iterations_Exceeded", board=board, slot=0), (lambda: None),
+                {"friction_margin": 0.9}),
+               (Hang(0, 0, board=board, slot=1), (lambda: None), {"friction_margin": 0.75})]
+    t0 = time.perf_counter()
+    win, res = race.race(entries, {}, board, OK_STATUSES, poll_s=0.001, stall_s=0.5)
+    assert win is None and time.perf_counter() - t0 < 10
+    assert res[1][2]["status"] == "worker stalled: no Ipopt iteration in 0.5 s"
+
+
 def test_race_possible_respects_settings_and_environment(monkeypatch):
     assert race.race_possible(False, 0) is False
     assert race.race_possible(True, 5) is True
