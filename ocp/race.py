@@ -129,7 +129,9 @@ def _solve(solver, args, guess):
     return sol, dict(solver.stats())
 
 
-def _attempt(info: dict, stats: dict, ok_statuses) -> dict:
+def attempt_record(info: dict, stats: dict) -> dict:
+    """The record of one cold guess: ``info`` (its friction margin, ...) with Ipopt's status and
+    iterations; a solve that stopped itself in a race says so."""
     status = stats.get("return_status", "unknown")
     if status == "User_Requested_Stop":
         status = STOPPED
@@ -179,7 +181,7 @@ def race(entries, args, board: Board, ok_statuses, poll_s: float = 0.005, stall_
             procs[i], conns[i] = p, recv
         # entry 0 here: no fork or transfer for the first guess, which wins most races
         sol, stats = _solve(entries[0][0], args, entries[0][1])
-        attempt = _attempt(entries[0][2], stats, ok_statuses)
+        attempt = attempt_record(entries[0][2], stats)
         if attempt["status"] in ok_statuses:
             board.finals[0] = attempt["iterations"]
             best = (attempt["iterations"], 0)
@@ -198,7 +200,7 @@ def race(entries, args, board: Board, ok_statuses, poll_s: float = 0.005, stall_
                     procs[i].join(1.0)
                     kind, sol, stats = "error", f"the worker died (exit code {procs[i].exitcode})", {}
                 if kind == "ok":
-                    attempt = _attempt(entries[i][2], stats, ok_statuses)
+                    attempt = attempt_record(entries[i][2], stats)
                     results[i] = (None if attempt["status"] == STOPPED else sol, stats, attempt)
                     if attempt["status"] in ok_statuses and (best is None or (attempt["iterations"], i) < best):
                         best = (attempt["iterations"], i)

@@ -119,6 +119,7 @@ class RegularisationSensitivity:
         self._hess = _Eval(derivs["hess_lag"])
         self._jac = _Eval(derivs["jac_g"])
         self._dp = _Eval(derivs["_dp"])
+        self._order = self._node_order()
         self._patterns: dict = {}
 
     def _mixed(self, x, p, lam_g):
@@ -150,7 +151,7 @@ class RegularisationSensitivity:
 
     def _matrix(self, x, p, lam_g, lam_x, ordered: bool) -> sps.csc_matrix:
         tr = self.tr
-        order = self._node_order() if ordered else None
+        order = self._order if ordered else None
         key = order is not None
         if key not in self._patterns:
             self._patterns[key] = _KKTPattern(self._hess.f.sparsity_out(0), self._jac.f.sparsity_out(1), order)
@@ -176,11 +177,10 @@ class RegularisationSensitivity:
 
     def _kkt(self, x, p, lam_g, lam_x):
         """The factorised :meth:`kkt_matrix` (an object with ``solve``), node by node where it can."""
-        order = self._node_order()
-        if order is None:
+        if self._order is None:
             return spla.splu(self.kkt_matrix(x, p, lam_g, lam_x))
         K = self._matrix(x, p, lam_g, lam_x, ordered=True)
-        return _Permuted(spla.splu(K, permc_spec="NATURAL"), order)
+        return _Permuted(spla.splu(K, permc_spec="NATURAL"), self._order)
 
     def analyse(self, x, p, lam_g, lam_x, hessian: bool = False):
         """``(dR*/dp, d2J*/dp2 or None)`` from one factorisation of the KKT matrix.

@@ -305,8 +305,7 @@ class LapOCP:
             sol = solver(**dict(args, x0=self.initial_guess(theta, friction_margin=margin)))
             stats = dict(solver.stats())
             total += int(stats.get("iter_count", 0))
-            attempts.append({"friction_margin": margin, "status": stats.get("return_status", "unknown"),
-                             "iterations": int(stats.get("iter_count", 0))})
+            attempts.append(_race.attempt_record({"friction_margin": margin}, stats))
             if stats.get("return_status") in OK_STATUSES:
                 break
         if sol is None:  # the race was the whole sequence and neither guess converged
@@ -329,29 +328,30 @@ class LapOCP:
             nx, ng = self.tr.nlp["x"].numel(), self.tr.nlp["g"].numel()
             cb = _race.IterationCounter(f"lap_race_counter_{k}", nx, ng, self.tr.nlp["p"].numel())
             cb.board, cb.slot = self._race_board, k
-            o = dict(self._opts, iteration_callback=cb)
-            if not last:
-                o["ipopt"] = dict(o["ipopt"], max_iter=int(self.ipopt.restart_after))
-            self._racers[(k, last)] = (ca.nlpsol(f"lap_race_{k}", "ipopt", self._nlp, o), cb)
+            budget = {} if last else {"max_iter": int(self.ipopt.restart_after)}
+            self._racers[(k, last)] = (self._variant(f"lap_race_{k}", budget, iteration_callback=cb), cb)
         return self._racers[(k, last)][0]
+
+    def _variant(self, name: str, ipopt: dict, **opts):
+        """Another Ipopt instance of this NLP: the OCP's options with ``ipopt`` overriding Ipopt's
+        and ``opts`` CasADi's."""
+        o = dict(self._opts, **opts)
+        o["ipopt"] = dict(o["ipopt"], **ipopt)
+        return ca.nlpsol(name, "ipopt", self._nlp, o)
 
     def _budget_solver(self):
         """The cold solver with ``max_iter`` = ``restart_after`` (for the abandoned starts)."""
         if self._budget is None:
-            o = dict(self._opts)
-            o["ipopt"] = dict(o["ipopt"], max_iter=int(self.ipopt.restart_after))
-            self._budget = ca.nlpsol("lap_budget", "ipopt", self._nlp, o)
+            self._budget = self._variant("lap_budget", {"max_iter": int(self.ipopt.restart_after)})
         return self._budget
 
     def _warm(self):
         """A second Ipopt instance that starts from the given primal-dual point at a small barrier."""
         if self._warm_solver is None:
-            o = dict(self._opts)
-            o["ipopt"] = dict(o["ipopt"], warm_start_init_point="yes", mu_init=1e-6,
-                              max_iter=int(self.ipopt.warm_fallback_after or self.ipopt.max_iter),
-                              warm_start_bound_push=1e-9, warm_start_slack_bound_push=1e-9,
-                              warm_start_mult_bound_push=1e-9)
-            self._warm_solver = ca.nlpsol("lap_warm", "ipopt", self._nlp, o)
+            self._warm_solver = self._variant("lap_warm", dict(
+                warm_start_init_point="yes", mu_init=1e-6,
+                max_iter=int(self.ipopt.warm_fallback_after or self.ipopt.max_iter),
+                warm_start_bound_push=1e-9, warm_start_slack_bound_push=1e-9, warm_start_mult_bound_push=1e-9))
         return self._warm_solver
 
     def _design_gradient(self, x, theta, sol) -> np.ndarray:
