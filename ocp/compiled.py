@@ -238,8 +238,11 @@ class CompiledLapOCP(LapOCP):
         opts = dict(self._opts)
         opts.update({k: ext[k] for k in NLPSOL_KEYS})
         self._opts = opts
+        self._opts_serial = dict(self._opts_serial, **{k: ext[k] for k in NLPSOL_KEYS})
         self._vm_derivs = self._derivs
         self._derivs = {**self._derivs, **ext}
+        self._derivs_par = self._derivs  # the library evaluates in one thread
+        self.threads = 1
         self._sens = None
         # every solver of the OCP (cold, budget, warm, race) solves the library's oracle
         self._nlp = self._oracle

@@ -16,7 +16,9 @@ grid:
   the control-rate regularisation.
 
 The values are gathered into CCS order with one permutation and cast to the
-sparsity pattern.  Used for fixed designs with symbolic aero; results agree
+sparsity pattern.  With ``threads > 1`` the maps run their nodes on that many
+threads (CasADi's thread map): every node's values are computed by the same
+instructions as in the serial map, so the outputs are the same to the bit.  Used for fixed designs with symbolic aero; results agree
 with CasADi's own derivatives to round-off (tested).
 """
 from __future__ import annotations
@@ -66,11 +68,65 @@ def _node_lagrangian(tr: Transcription, car):
     return z, kap, aero, fs, path, c, sigma, lam, mu, Lk, Hk, triu
 
 
-def nlp_derivative_functions(tr: Transcription, car) -> dict:
-    """``{"grad_f", "jac_g", "hess_lag"}`` Functions for ``nlpsol`` options."""
+def _mapper(N: int, threads: int):
+    """``f -> f.map(N)``, over ``threads`` threads when more than one."""
+    if threads > 1:
+        return lambda f: f.map(N, "thread", int(threads))
+    return lambda f: f.map(N)
+
+
+class _Assembly:
+    """The assembly around mapped node functions, built once for any number of threads.
+
+    ``map(f)(*args)`` records a call of ``f`` mapped over the N nodes and returns free symbols
+    for its outputs; ``function(...)`` then builds the assembly (all the index work: reshapes,
+    shifts, the gathers into CCS order) as one Function of the inputs and those symbols and
+    returns ``threads -> Function``, which only composes the assembly with a serial or a
+    threaded map of the recorded calls (a few milliseconds instead of ~0.1 s per build).
+    """
+
+    def __init__(self, N: int):
+        self.N = N
+        self._calls: list = []
+
+    def map(self, f: ca.Function):
+        def call(*args):
+            fm = f.map(self.N)
+            outs = tuple(ca.MX.sym(f"{f.name()}_{i}", fm.sparsity_out(i)) for i in range(fm.n_out()))
+            self._calls.append((f, args, outs))
+            return outs if len(outs) > 1 else outs[0]
+        return call
+
+    def function(self, name: str, ins: list, outs: list, names_in: list, names_out: list):
+        calls, self._calls = self._calls, []
+        syms = [o for _, _, out in calls for o in out]
+        asm = ca.Function(f"{name}_assembly", list(ins) + syms, outs)
+
+        def build(threads: int) -> ca.Function:
+            mapped = _mapper(self.N, threads)
+            vals = []
+            for f, args, _ in calls:
+                r = mapped(f)(*args)
+                vals += list(r) if isinstance(r, (list, tuple)) else [r]
+            res = asm(*ins, *vals)
+            return ca.Function(name, list(ins), list(res) if isinstance(res, (list, tuple)) else [res],
+                               names_in, names_out)
+        return build
+
+
+def nlp_derivative_functions(tr: Transcription, car, threads: int = 1) -> dict:
+    """``{"grad_f", "jac_g", "hess_lag"}`` Functions for ``nlpsol`` options (and the parameter
+    derivatives of the gradient, ``_dp``/``_dpp``); ``threads`` evaluate the nodes."""
+    return nlp_derivative_builder(tr, car)(threads)
+
+
+def nlp_derivative_builder(tr: Transcription, car) -> Callable[[int], dict]:
+    """``threads -> nlp_derivative_functions(tr, car, threads)``, the assembly built once."""
     if tr.free_design:
-        return _free_design_functions(tr, car)
+        return lambda threads=1: _free_design_functions(tr, car, threads)
     N, h = tr.N, tr.h
+    A = _Assembly(N)
+    mapped = A.map
     r0, r1 = tr.reg
     z, kap, aero, fs, path, c, sigma, lam, mu, Lk, Hk, triu = _node_lagrangian(tr, car)
     f_grad = ca.Function("node_grad", [z, kap, aero], [c, ca.gradient(c, z)]).expand()
@@ -94,14 +150,14 @@ def nlp_derivative_functions(tr: Transcription, car) -> dict:
         return ca.horzcat(M[:, -1], M[:, :-1])
 
     # --- objective and gradient -------------------------------------------
-    cval, cgrad = f_grad.map(N)(W, K, aero_p)
+    cval, cgrad = mapped(f_grad)(W, K, aero_p)
     D = shift_left(W[5:, :]) - W[5:, :]
     f = ca.sum2(cval) + r0 * ca.sumsqr(D[0, :]) + r1 * ca.sumsqr(D[1, :])
     G = cgrad + ca.vertcat(ca.MX(5, N), -2 * ca.DM([r0, r1]) * (D - shift_right(D)))
-    grad_f = ca.Function("nlp_grad_f", [w, p], [f, ca.densify(ca.vec(G))], ["x", "p"], ["f", "grad_f_x"])
+    grad_f = A.function("nlp_grad_f", [w, p], [f, ca.densify(ca.vec(G))], ["x", "p"], ["f", "grad_f_x"])
 
     # --- constraints and Jacobian -----------------------------------------
-    fsv, pathv, Av, Bv = f_jac.map(N)(W, K, aero_p)
+    fsv, pathv, Av, Bv = mapped(f_jac)(W, K, aero_p)
     defect = shift_left(W[:5, :]) - W[:5, :] - 0.5 * h * (fsv + shift_left(fsv))
     g = ca.vec(ca.vertcat(defect, pathv))
     E = np.zeros((5, 7))
@@ -118,14 +174,14 @@ def nlp_derivative_functions(tr: Transcription, car) -> dict:
         (7 * k[:, None] + e35 // 5), (7 * nxt[:, None] + e35 // 5), (7 * k[:, None] + e21 // 3)], axis=1)
     spJ, permJ = _ccs(8 * N, 7 * N, rows.ravel(), cols.ravel())
     J = ca.sparsity_cast(vals[permJ.tolist()], spJ)
-    jac_g = ca.Function("nlp_jac_g", [w, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
+    jac_g = A.function("nlp_jac_g", [w, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
 
     # --- Lagrangian Hessian (upper triangle) ---------------------------------
     lam_f = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", 8 * N)
     Lg = ca.reshape(lam_g, 8, N)
     lam_d = Lg[:5, :]
-    hv = f_hess.map(N)(W, K, aero_p, lam_f, lam_d + shift_right(lam_d), Lg[5:, :])
+    hv = mapped(f_hess)(W, K, aero_p, lam_f, lam_d + shift_right(lam_d), Lg[5:, :])
     ti = np.array([i for i, _ in triu])
     tj = np.array([j for _, j in triu])
     hrows = [7 * k[:, None] + ti]
@@ -140,29 +196,29 @@ def nlp_derivative_functions(tr: Transcription, car) -> dict:
     spH, permH = _ccs(7 * N, 7 * N, np.concatenate([r.ravel() for r in hrows]),
                       np.concatenate([c.ravel() for c in hcols]))
     H = ca.sparsity_cast(ca.vertcat(*hvals)[permH.tolist()], spH)
-    hess_lag = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [H],
-                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    hess_lag = A.function("nlp_hess_l", [w, p, lam_f, lam_g], [H],
+                          ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
     # --- parameter derivatives (for the sensitivity of the solution) ---------
     # p enters only through the 3 car-aero values a(p): d(grad_x L)/dp = d(grad_x L)/da . da/dp
     node_args = (W, K, aero_p, lam_f, lam_d + shift_right(lam_d), Lg[5:, :])
     mixed = [ca.jacobian(ca.gradient(Lk, z), aero), ca.jacobian(fs, aero), ca.jacobian(path, aero)]
     # the gradient's node function has only the mixed derivatives (the design Hessian's, below, more)
     Lk_a = ca.Function("node_Lxa", [z, kap, aero, sigma, lam, mu], mixed).expand()
-    Lxa, fsa, patha = Lk_a.map(N)(*node_args)
+    Lxa, fsa, patha = mapped(Lk_a)(*node_args)
     # mapped outputs are horizontally stacked (rows x 3N); node k occupies columns 3k..3k+2
     Lxa = ca.reshape(ca.densify(Lxa), 7, 3 * N)
     ga = ca.vertcat(-0.5 * h * (ca.densify(fsa) + shift_left_blocks(ca.densify(fsa), 3)), ca.densify(patha))
     a_p = ca.jacobian(aero_p, p)
-    dp = ca.Function("nlp_dp", [w, p, lam_f, lam_g], [Lxa, ga, a_p],
-                     ["x", "p", "lam_f", "lam_g"], ["Lxa", "ga", "a_p"])
+    dp = A.function("nlp_dp", [w, p, lam_f, lam_g], [Lxa, ga, a_p],
+                    ["x", "p", "lam_f", "lam_g"], ["Lxa", "ga", "a_p"])
 
-    def build_dpp() -> ca.Function:
+    def build_dpp(threads: int) -> ca.Function:
         # second derivative of the Lagrangian in p: a_p' L_aa a_p + sum_i L_a_i hess(a_i).  Only the
         # design Hessian needs it, and the Hessians of a large aero model (vlm: ~5 s) are costly to
         # build, so it is built on first use
         Lk_aa = ca.Function("node_Laa", [z, kap, aero, sigma, lam, mu],
                             [ca.gradient(Lk, aero), ca.hessian(Lk, aero)[0]]).expand()
-        La, Laa = Lk_aa.map(N)(*node_args)
+        La, Laa = _mapper(N, threads)(Lk_aa)(*node_args)
         La_sum = ca.sum2(La)
         Laa_sum = ca.reshape(ca.sum2(ca.reshape(ca.densify(Laa), 9, N)), 3, 3)
         Lpp = a_p.T @ Laa_sum @ a_p
@@ -170,7 +226,10 @@ def nlp_derivative_functions(tr: Transcription, car) -> dict:
             Lpp = Lpp + La_sum[i] * ca.hessian(aero_p[i], p)[0]
         return ca.Function("nlp_dpp", [w, p, lam_f, lam_g], [Lpp], ["x", "p", "lam_f", "lam_g"], ["Lpp"])
 
-    return {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess_lag, "_dp": dp, "_dpp": LazyFunction(build_dpp)}
+    def build(threads: int = 1) -> dict:
+        return {"grad_f": grad_f(threads), "jac_g": jac_g(threads), "hess_lag": hess_lag(threads),
+                "_dp": dp(threads), "_dpp": LazyFunction(lambda: build_dpp(threads))}
+    return build
 
 
 class LazyFunction:
@@ -196,10 +255,11 @@ def blocks_to_rows(M: np.ndarray, rows_per_node: int, N: int) -> np.ndarray:
     return M.reshape(rows_per_node, 3, N, order="F").transpose(2, 0, 1).reshape(N * rows_per_node, 3)
 
 
-def _free_design_functions(tr: Transcription, car) -> dict:
+def _free_design_functions(tr: Transcription, car, threads: int = 1) -> dict:
     """Derivatives of the simultaneous NLP: the node blocks of the fixed-design NLP plus
     the dense design columns, all through the 3 car-aero values ``a(z_design)``."""
     N, h, nd = tr.N, tr.h, tr.n_design
+    mapped = _mapper(N, threads)
     r0, r1 = tr.reg
     z, kap, aero, fs, path, c, sigma, lam, mu, Lk, Hk, triu = _node_lagrangian(tr, car)
     aZ = ca.SX.sym("aZ", 3, nd)
@@ -233,7 +293,7 @@ def _free_design_functions(tr: Transcription, car) -> dict:
 
     # objective and gradient
     aero_Z, a_Z, _ = F_aero(Zd, ca.DM.zeros(3))
-    cval, cgrad, ca_grad = f_grad.map(N)(W, K, aero_Z)
+    cval, cgrad, ca_grad = mapped(f_grad)(W, K, aero_Z)
     D = shift_left(W[5:, :]) - W[5:, :]
     f = ca.sum2(cval) + r0 * ca.sumsqr(D[0, :]) + r1 * ca.sumsqr(D[1, :])
     G = cgrad + ca.vertcat(ca.MX(5, N), -2 * ca.DM([r0, r1]) * (D - shift_right(D)))
@@ -242,7 +302,7 @@ def _free_design_functions(tr: Transcription, car) -> dict:
                          ["x", "p"], ["f", "grad_f_x"])
 
     # constraints and Jacobian: node blocks + dense design columns
-    fsv, pathv, Av, Bv, fsZ, pathZ = f_jac.map(N)(W, K, aero_Z, a_Z)
+    fsv, pathv, Av, Bv, fsZ, pathZ = mapped(f_jac)(W, K, aero_Z, a_Z)
     defect = shift_left(W[:5, :]) - W[:5, :] - 0.5 * h * (fsv + shift_left(fsv))
     g = ca.vec(ca.vertcat(defect, pathv))
     E = np.zeros((5, 7))
@@ -281,7 +341,7 @@ def _free_design_functions(tr: Transcription, car) -> dict:
     lam_g = ca.MX.sym("lam_g", 8 * N)
     Lg = ca.reshape(lam_g, 8, N)
     lam_d = Lg[:5, :]
-    hv, hWZ, La, Laa = f_hess.map(N)(W, K, aero_Z, a_Z, lam_f, lam_d + shift_right(lam_d), Lg[5:, :])
+    hv, hWZ, La, Laa = mapped(f_hess)(W, K, aero_Z, a_Z, lam_f, lam_d + shift_right(lam_d), Lg[5:, :])
     La_sum = ca.sum2(La)
     Laa_sum = ca.reshape(ca.sum2(ca.densify(Laa)), 3, 3)
     HZZ = a_Z.T @ Laa_sum @ a_Z + F_aero(Zd, La_sum)[2]

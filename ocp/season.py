@@ -71,6 +71,7 @@ from aero import DEFAULT_LAP_MODEL, AeroModel, get_model
 
 from .optimise import NewtonResult, lap_optimal_newton, projected_gradient  # noqa: F401 (re-exported)
 from .optimise import trust_region_newton as _trust_region_newton
+from .blas import blas_threads  # noqa: F401 (re-exported)
 from .solve import IpoptSettings, LapOCP, SolveError
 
 #: environment of the worker processes: one thread per numerical library
@@ -202,10 +203,12 @@ class TrackEvaluator:
         t0 = time.perf_counter()
         self.job = job
         # the season spreads its tracks over the cores: a track's cold solves do not race their
-        # guesses on a second core (ocp.race) unless asked to
+        # guesses on a second core (ocp.race) unless asked to,
         ipopt = job.ipopt or IpoptSettings()
         if ipopt.race is None:
             ipopt = dataclasses.replace(ipopt, race=False)
+        if ipopt.threads is None:  # nor evaluate its nodes on more than one thread
+            ipopt = dataclasses.replace(ipopt, threads=1)
         self.ocp = LapOCP(job.track, job.ds, job.model, job.car, ipopt=ipopt)
         self.name = job.track.name
         self.accepted = None  # Warm of the accepted iterate
@@ -333,57 +336,6 @@ def _worker_init() -> None:
 def _worker_pid(hold_s: float = 0.0) -> int:
     time.sleep(hold_s)  # a short hold makes every process of a pool take one of the start-up pings
     return os.getpid()
-
-
-_BLAS_SYMBOLS = (("openblas_get_num_threads", "openblas_set_num_threads"),
-                 ("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"),
-                 ("scipy_openblas_get_num_threads", "scipy_openblas_set_num_threads"),
-                 ("openblas_get_num_threads64_", "openblas_set_num_threads64_"))
-
-
-def _openblas_handles() -> list:
-    """(get, set) of every OpenBLAS loaded in this process (numpy and scipy each bundle one); Linux only."""
-    import ctypes
-    import re
-
-    try:
-        with open("/proc/self/maps") as f:
-            paths = sorted({m.group(1) for line in f if (m := re.search(r"(/\S*openblas\S*\.so\S*)", line))})
-    except OSError:
-        return []
-    out = []
-    for path in paths:
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for get, set_ in _BLAS_SYMBOLS:
-            if hasattr(lib, get) and hasattr(lib, set_):
-                out.append((getattr(lib, get), getattr(lib, set_)))
-                break
-    return out
-
-
-@contextlib.contextmanager
-def blas_threads(n: int = 1):
-    """Run the block with ``n`` OpenBLAS threads (restored after).
-
-    Every evaluation runs under ``blas_threads(1)``, wherever it runs: a threaded
-    BLAS splits long dot products differently, so the reduced Hessian of a
-    large track would differ in the last bits between a serial run in a
-    multi-threaded process and a single-threaded worker, and the iterates
-    after it by ~1e-10.  Single-threaded everywhere, the back ends agree
-    bit for bit.  (Without OpenBLAS, or off Linux, this does nothing.)
-    """
-    handles = _openblas_handles()
-    old = [get() for get, _ in handles]
-    for _, set_ in handles:
-        set_(n)
-    try:
-        yield
-    finally:
-        for (_, set_), k in zip(handles, old):
-            set_(k)
 
 
 @contextlib.contextmanager

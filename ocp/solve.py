@@ -19,9 +19,10 @@ from aero import DEFAULT_LAP_MODEL, AeroModel, get_model
 
 from . import vehicle
 from .params import CarParams, default_car
-from .derivatives import nlp_derivative_functions
+from .derivatives import nlp_derivative_builder
 from .qss import qss_lap
 from . import race as _race
+from .blas import blas_threads
 from .sensitivity import RegularisationSensitivity
 from .results import LapResult
 from .transcription import DEFAULT_REG, U_SCALE, X_SCALE, node_outputs, transcribe
@@ -58,6 +59,9 @@ class IpoptSettings:
     warm_fallback_after: int = 100
     # race the first two cold guesses on two cores (None: when a core is free, see ocp.race)
     race: bool | None = None
+    # threads evaluating the node functions in solves that do not race (None: the usable cores,
+    # at most 4; see ocp.race.eval_threads)
+    threads: int | None = None
 
     def options(self) -> dict:
         o = {
@@ -72,6 +76,10 @@ class IpoptSettings:
         }
         o.update(self.extra)
         return o
+
+
+# MUMPS for the warm re-solves: AMD ordering, no maximum-transversal permutation, no scaling
+WARM_MUMPS = {"mumps_pivot_order": 0, "mumps_permuting_scaling": 0, "mumps_scaling": 0}
 
 
 @dataclass
@@ -131,11 +139,20 @@ class LapOCP:
         opts = {"ipopt": self.ipopt.options(), "print_time": False, "error_on_fail": False}
         self.hand_derivatives = nlp_model.symbolic
         self._sens = None
+        self.threads = 1
+        self._opts_serial = opts
         if self.hand_derivatives:
-            self._derivs = nlp_derivative_functions(self.tr, self.car)
-            opts.update({k: f for k, f in self._derivs.items() if not k.startswith("_")})
+            # the raced solves evaluate in one thread each (ocp.race.eval_threads), the others
+            # in self.threads; the serial set is also the one exported to C
+            derivatives = nlp_derivative_builder(self.tr, self.car)
+            self._derivs = derivatives(1)
+            self._opts_serial = dict(opts, **{k: f for k, f in self._derivs.items() if not k.startswith("_")})
+            self.threads = _race.eval_threads(self.ipopt.threads)
+            self._derivs_par = derivatives(self.threads) if self.threads > 1 else self._derivs
+            opts = dict(opts, **{k: f for k, f in self._derivs_par.items() if not k.startswith("_")})
         else:
             opts["expand"] = expand and self.model.symbolic
+            self._opts_serial = opts
         self._nlp = self.tr.nlp  # what the solvers solve (the compiled OCP swaps in its library)
         self.solver = ca.nlpsol("lap", "ipopt", self._nlp, opts)
         self._opts = opts
@@ -198,8 +215,13 @@ class LapOCP:
         ``warm=True`` starts from the last solution of this OCP (primal and
         dual), a :class:`Warm` from that one; default is a cold start from the
         quasi-steady guess.  With ``free_design`` theta is the starting design.
+        OpenBLAS runs in one thread meanwhile (:mod:`ocp.blas`).
         """
         theta = self.space.validate(self.space.baseline if theta is None else theta)
+        with blas_threads(1):
+            return self._solve(theta, warm)
+
+    def _solve(self, theta, warm) -> LapResult:
         t0 = time.perf_counter()
         if warm is True:
             warm = self._last
@@ -329,13 +351,14 @@ class LapOCP:
             cb = _race.IterationCounter(f"lap_race_counter_{k}", nx, ng, self.tr.nlp["p"].numel())
             cb.board, cb.slot = self._race_board, k
             budget = {} if last else {"max_iter": int(self.ipopt.restart_after)}
-            self._racers[(k, last)] = (self._variant(f"lap_race_{k}", budget, iteration_callback=cb), cb)
+            self._racers[(k, last)] = (self._variant(f"lap_race_{k}", budget, serial=True,
+                                                     iteration_callback=cb), cb)
         return self._racers[(k, last)][0]
 
-    def _variant(self, name: str, ipopt: dict, **opts):
+    def _variant(self, name: str, ipopt: dict, serial: bool = False, **opts):
         """Another Ipopt instance of this NLP: the OCP's options with ``ipopt`` overriding Ipopt's
-        and ``opts`` CasADi's."""
-        o = dict(self._opts, **opts)
+        and ``opts`` CasADi's; ``serial``: its derivatives evaluated in one thread (a racer)."""
+        o = dict(self._opts_serial if serial else self._opts, **opts)
         o["ipopt"] = dict(o["ipopt"], **ipopt)
         return ca.nlpsol(name, "ipopt", self._nlp, o)
 
@@ -346,13 +369,28 @@ class LapOCP:
         return self._budget
 
     def _warm(self):
-        """A second Ipopt instance that starts from the given primal-dual point at a small barrier."""
+        """A second Ipopt instance that starts from the given primal-dual point at a small barrier.
+
+        With MUMPS it orders the KKT matrix by AMD without MUMPS's permutation and scaling pass
+        (:data:`WARM_MUMPS`): MUMPS's analysis, once per Ipopt call, drops from ~90 to ~8 ms on
+        synthetic-3100 at ds 2, the largest fixed cost of a short warm solve.  Measured on four
+        tracks and six design changes each: the same iteration counts, lap times equal to
+        1e-13 s and gradients to 1e-11.  The cold solves keep MUMPS's defaults: there the
+        setting changes Ipopt's paths (32 Sobol designs: median 31 iterations either way, the
+        worst 322 instead of 201)."""
         if self._warm_solver is None:
-            self._warm_solver = self._variant("lap_warm", dict(
-                warm_start_init_point="yes", mu_init=1e-6,
-                max_iter=int(self.ipopt.warm_fallback_after or self.ipopt.max_iter),
-                warm_start_bound_push=1e-9, warm_start_slack_bound_push=1e-9, warm_start_mult_bound_push=1e-9))
+            self._warm_solver = self._variant("lap_warm", self.warm_ipopt_options())
         return self._warm_solver
+
+    def warm_ipopt_options(self) -> dict:
+        """The Ipopt options the warm re-solves add to the cold ones (``IpoptSettings.extra``
+        overrides the MUMPS settings)."""
+        linear = WARM_MUMPS if self.ipopt.linear_solver == "mumps" else {}
+        return dict({k: v for k, v in linear.items() if k not in self.ipopt.extra},
+                    warm_start_init_point="yes", mu_init=1e-6,
+                    max_iter=int(self.ipopt.warm_fallback_after or self.ipopt.max_iter),
+                    warm_start_bound_push=1e-9, warm_start_slack_bound_push=1e-9,
+                    warm_start_mult_bound_push=1e-9)
 
     def _design_gradient(self, x, theta, sol) -> np.ndarray:
         """dT*/dtheta [s per unit]: the multiplier gradient of the objective, less the
@@ -361,7 +399,7 @@ class LapOCP:
         if not any(self.tr.reg):
             return -lam_p * self.tr.T_ref
         if self._sens is None:
-            self._sens = RegularisationSensitivity(self.tr, self._derivs)
+            self._sens = RegularisationSensitivity(self.tr, self._derivs_par)
         dR = self._sens.dR_dp(x, theta, np.array(sol["lam_g"]).ravel(), np.array(sol["lam_x"]).ravel())
         return (-lam_p - dR) * self.tr.T_ref
 
@@ -397,7 +435,7 @@ class LapOCP:
 
     def _reduced_hessian(self) -> np.ndarray:
         if self._sens is None:
-            self._sens = RegularisationSensitivity(self.tr, self._derivs)
+            self._sens = RegularisationSensitivity(self.tr, self._derivs_par)
         last = self._last
         _, H = self._sens.analyse(last.x, self._last_p, last.lam_g, last.lam_x, hessian=True)
         return H * self.tr.T_ref

@@ -135,6 +135,8 @@ def test_trials_start_from_the_accepted_iterate():
     assert seen[0] is None and seen[1] is w1 and seen[2] is w1
     assert ev.accepted is w1 and list(ev.trials) == [3]
     assert e1.ok and e3.ok and e3.warm and e3.hess.shape == (15, 15)
+    # the season's tracks share the cores: no racing, no threaded node evaluations
+    assert ev.ocp.ipopt.race is False and ev.ocp.threads == 1
     with pytest.raises(SeasonError, match="trial 2 to accept is not on this worker"):
         ev.accept(2)
 

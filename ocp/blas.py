@@ -1,0 +1,90 @@
+"""OpenBLAS thread counts: one BLAS thread while a lap is solved or a season track evaluated.
+
+Three OpenBLAS builds are loaded in a winglap process: CasADi's (MUMPS's dense
+kernels), numpy's and scipy's (the design gradient's SuperLU and small matrix
+products).  Each starts a thread per core, and an idle OpenBLAS thread spins
+for a while after every call.
+
+* Speed: on the lap's small fronts and products a second BLAS thread gains
+  nothing, and its spinning takes the core that the threaded node evaluations
+  (:func:`ocp.race.eval_threads`) or a raced cold guess need.  Measured on
+  synthetic-3100 at ds 2 (2 cores, alternating runs): a warm re-solve after a
+  1 / 2 / 3 mm chord change 0.36 / 0.49 / 0.62 s with one BLAS thread against
+  0.40 / 0.52-0.56 / 0.66-0.72 s with two; a raced cold solve 3.16-3.21 s
+  against 3.23-3.40 s; a cold solve in one process 2.75-2.80 s against
+  2.78-2.83 s.
+* Reproducibility: a threaded BLAS splits long dot products differently, so
+  results would differ in the last bits between processes with different BLAS
+  thread counts (the season's serial and distributed back ends agree bit for
+  bit because every evaluation runs single-threaded).
+
+:meth:`ocp.solve.LapOCP.solve` and every season evaluation therefore run under
+``blas_threads(1)``, which restores the previous counts afterwards: the rest of
+the user's process keeps its BLAS threads.
+"""
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import re
+from pathlib import Path
+
+import casadi as ca
+
+# (getter, setter) of OpenBLAS and of the renamed builds in the numpy and scipy wheels
+_BLAS_SYMBOLS = (("openblas_get_num_threads", "openblas_set_num_threads"),
+                 ("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"),
+                 ("scipy_openblas_get_num_threads", "scipy_openblas_set_num_threads"),
+                 ("openblas_get_num_threads64_", "openblas_set_num_threads64_"))
+CASADI_OPENBLAS = Path(ca.__file__).resolve().parent / "libcasadi-tp-openblas.so"
+_FOUND: list = []
+
+
+def openblas_handles() -> list:
+    """``(get, set)`` of every OpenBLAS loaded in this process: CasADi's bundled one and those
+    listed in ``/proc/self/maps`` (numpy's and scipy's; Linux only).  Looked up once: the
+    libraries come with numpy, scipy and casadi, all imported before anything is solved."""
+    if not _FOUND:
+        _FOUND.append(_find_openblas())
+    return _FOUND[0]
+
+
+def _find_openblas() -> list:
+    paths = [str(CASADI_OPENBLAS)] if CASADI_OPENBLAS.is_file() else []
+    try:
+        with open("/proc/self/maps") as f:
+            paths += sorted({m.group(1) for line in f if (m := re.search(r"(/\S*openblas\S*\.so\S*)", line))})
+    except OSError:
+        pass
+    out, seen = [], set()
+    for path in paths:
+        real = str(Path(path).resolve())
+        if real in seen:
+            continue
+        seen.add(real)
+        try:
+            lib = ctypes.CDLL(real)
+        except OSError:
+            continue
+        for get, set_ in _BLAS_SYMBOLS:
+            if hasattr(lib, get) and hasattr(lib, set_):
+                g, s = getattr(lib, get), getattr(lib, set_)
+                g.restype, s.argtypes, s.restype = ctypes.c_int, [ctypes.c_int], None
+                out.append((g, s))
+                break
+    return out
+
+
+@contextlib.contextmanager
+def blas_threads(n: int = 1):
+    """Run the block with ``n`` OpenBLAS threads in every loaded OpenBLAS (restored after).
+    Without OpenBLAS this does nothing."""
+    handles = openblas_handles()
+    old = [get() for get, _ in handles]
+    for _, set_ in handles:
+        set_(n)
+    try:
+        yield
+    finally:
+        for (_, set_), k in zip(handles, old):
+            set_(k)
