@@ -86,10 +86,12 @@ def main(argv=None):
         base = ocp2.solve()  # fresh base point
         t0 = time.perf_counter()
         rw = ocp2.solve(th2, warm=True)
-        ws.append((time.perf_counter() - t0, rw.iterations))
-    tw = statistics.median([x for x, _ in ws])
-    print(f"warm re-solve after a small design change: median {tw:.2f} s, {statistics.median([i for _, i in ws]):.0f} it "
-          f"= {100 * tw / w:.0f} % of the faster cold solve (target <= 15 %)")
+        ws.append((time.perf_counter() - t0, rw.iterations, rw.gradient_wall_s))
+    tw = statistics.median([x for x, _, _ in ws])
+    print(f"warm re-solve after a {' / '.join(str(k + 1) for k in range(a.repeat))} mm chord change: {' / '.join(f'{x:.2f}' for x, _, _ in ws)} s, "
+          f"{' / '.join(str(i) for _, i, _ in ws)} it (gradient {statistics.median([g for _, _, g in ws]) * 1e3:.0f} ms "
+          f"of each; {ocp2.threads} evaluation threads); median {tw:.2f} s = {100 * tw / w:.1f} % of the faster "
+          f"cold solve (target <= 15 %; {100 * tw / w_race:.1f} % of the raced one)")
 
     if SHARED.exists():
         cat = load_track(SHARED / "Catalunya.csv")
@@ -105,8 +107,11 @@ def main(argv=None):
             code = (f"import sys, time, resource; sys.path.insert(0, {str(ROOT)!r});"
                     "from ocp.solve import LapOCP; from tracks import load_track;"
                     f"t0=time.perf_counter(); r=LapOCP(load_track('synthetic-3100'), ds={ds}).solve();"
+                    # the parent's peak: VmHWM, not ru_maxrss (which keeps the RSS of this benchmark's
+                    # process, forked before the exec, ~0.5 GB by now)
+                    "hwm=[float(l.split()[1])/1024 for l in open('/proc/self/status') if l.startswith('VmHWM')];"
                     "print(time.perf_counter()-t0, r.n_nodes, r.iterations,"
-                    " resource.getrusage(resource.RUSAGE_SELF).ru_maxrss/1024,"
+                    " (hwm or [resource.getrusage(resource.RUSAGE_SELF).ru_maxrss/1024])[0],"
                     " resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss/1024)")
             out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
             t, n, it, mb, mb_child = out.stdout.split()

@@ -130,9 +130,12 @@ def targets():
         th[0] += 0.001 * (k + 1)
         timed_solve(ocp)  # fresh base point
         ws.append(timed_solve(ocp, th, warm=True))
-    print(f"warm re-solve after a small chord change: iterations {[w['it'] for w in ws]}, CPU median "
-          f"{statistics.median(w['cpu'] for w in ws):.2f} s = "
-          f"{100 * statistics.median(w['cpu'] for w in ws) / r['cpu']:.0f} % of the cold solve (target <= 15 %)")
+    tw, cw = statistics.median(w["wall"] for w in ws), statistics.median(w["cpu"] for w in ws)
+    # the target is on wall time; CPU ratios mislead here: a raced cold solve's CPU counts two
+    # processes, a warm solve's its evaluation threads
+    print(f"warm re-solve after a small chord change: iterations {[w['it'] for w in ws]}, wall median "
+          f"{tw:.2f} s = {100 * tw / r['wall']:.0f} % of this cold solve's wall (target <= 15 % of the "
+          f"faster cold solve, raced or not: see bench_ocp.py); CPU median {cw:.2f} s")
     if SHARED.exists():
         cat = load_track(SHARED / "Catalunya.csv")
         oc = make_ocp(cat, 2.5)
