@@ -71,7 +71,7 @@ from aero import DEFAULT_LAP_MODEL, AeroModel, get_model
 
 from .optimise import NewtonResult, lap_optimal_newton, projected_gradient  # noqa: F401 (re-exported)
 from .optimise import trust_region_newton as _trust_region_newton
-from .blas import blas_threads  # noqa: F401 (re-exported)
+from .blas import blas_threads
 from .solve import IpoptSettings, LapOCP, SolveError
 
 #: environment of the worker processes: one thread per numerical library

@@ -144,7 +144,7 @@ def test_trials_start_from_the_accepted_iterate():
 def test_one_track_season_is_lap_optimal_newton():
     """With one track and weight 1 the season loop takes exactly lap_optimal_newton's steps."""
     r = season_optimum(["synthetic-3100"], backend="serial", ds=10.0, max_evals=4, progress=False)
-    with blas_threads(1):  # as every season evaluation runs (see ocp.season.blas_threads)
+    with blas_threads(1):  # as every season evaluation runs (see ocp.blas)
         ref = lap_optimal_newton(LapOCP(load_track("synthetic-3100"), 10.0), max_solves=4, progress=False)
     assert r.lap == ref.lap
     np.testing.assert_array_equal(r.theta, ref.theta)
