@@ -16,10 +16,11 @@ grid:
   the control-rate regularisation.
 
 The values are gathered into CCS order with one permutation and cast to the
-sparsity pattern.  With ``threads > 1`` the maps run their nodes on that many
-threads (CasADi's thread map): every node's values are computed by the same
-instructions as in the serial map, so the outputs are the same to the bit.  Used for fixed designs with symbolic aero; results agree
-with CasADi's own derivatives to round-off (tested).
+sparsity pattern.  Used for fixed designs with symbolic aero; results agree
+with CasADi's own derivatives to round-off (tested).  With ``threads > 1`` the
+maps run their nodes on that many threads (CasADi's thread map): every node's
+values come from the same instructions as in the serial map, so the outputs
+are the same to the bit (tested).
 """
 from __future__ import annotations
 
@@ -123,7 +124,7 @@ def nlp_derivative_functions(tr: Transcription, car, threads: int = 1) -> dict:
 def nlp_derivative_builder(tr: Transcription, car) -> Callable[[int], dict]:
     """``threads -> nlp_derivative_functions(tr, car, threads)``, the assembly built once."""
     if tr.free_design:
-        return lambda threads=1: _free_design_functions(tr, car, threads)
+        return _free_design_builder(tr, car)
     N, h = tr.N, tr.h
     A = _Assembly(N)
     mapped = A.map
@@ -255,11 +256,13 @@ def blocks_to_rows(M: np.ndarray, rows_per_node: int, N: int) -> np.ndarray:
     return M.reshape(rows_per_node, 3, N, order="F").transpose(2, 0, 1).reshape(N * rows_per_node, 3)
 
 
-def _free_design_functions(tr: Transcription, car, threads: int = 1) -> dict:
+def _free_design_builder(tr: Transcription, car) -> Callable[[int], dict]:
     """Derivatives of the simultaneous NLP: the node blocks of the fixed-design NLP plus
-    the dense design columns, all through the 3 car-aero values ``a(z_design)``."""
+    the dense design columns, all through the 3 car-aero values ``a(z_design)``
+    (``threads -> {"grad_f", "jac_g", "hess_lag"}``, the assembly built once)."""
     N, h, nd = tr.N, tr.h, tr.n_design
-    mapped = _mapper(N, threads)
+    A = _Assembly(N)
+    mapped = A.map
     r0, r1 = tr.reg
     z, kap, aero, fs, path, c, sigma, lam, mu, Lk, Hk, triu = _node_lagrangian(tr, car)
     aZ = ca.SX.sym("aZ", 3, nd)
@@ -298,8 +301,8 @@ def _free_design_functions(tr: Transcription, car, threads: int = 1) -> dict:
     f = ca.sum2(cval) + r0 * ca.sumsqr(D[0, :]) + r1 * ca.sumsqr(D[1, :])
     G = cgrad + ca.vertcat(ca.MX(5, N), -2 * ca.DM([r0, r1]) * (D - shift_right(D)))
     gZ = a_Z.T @ ca.sum2(ca_grad)
-    grad_f = ca.Function("nlp_grad_f", [x, p], [f, ca.densify(ca.vertcat(ca.vec(G), gZ))],
-                         ["x", "p"], ["f", "grad_f_x"])
+    grad_f = A.function("nlp_grad_f", [x, p], [f, ca.densify(ca.vertcat(ca.vec(G), gZ))],
+                        ["x", "p"], ["f", "grad_f_x"])
 
     # constraints and Jacobian: node blocks + dense design columns
     fsv, pathv, Av, Bv, fsZ, pathZ = mapped(f_jac)(W, K, aero_Z, a_Z)
@@ -334,7 +337,7 @@ def _free_design_functions(tr: Transcription, car, threads: int = 1) -> dict:
     del eZ
     spJ, permJ = _ccs(8 * N, 7 * N + nd, np.concatenate([rows_w, rows_z]), np.concatenate([cols_w, cols_z]))
     J = ca.sparsity_cast(vals[permJ.tolist()], spJ)
-    jac_g = ca.Function("nlp_jac_g", [x, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
+    jac_g = A.function("nlp_jac_g", [x, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
 
     # Lagrangian Hessian (upper triangle)
     lam_f = ca.MX.sym("lam_f")
@@ -372,6 +375,6 @@ def _free_design_functions(tr: Transcription, car, threads: int = 1) -> dict:
     hvals.append(ca.vertcat(*[HZZd[int(i), int(j)] for i, j in zip(zi, zj)]))
     spH, permH = _ccs(7 * N + nd, 7 * N + nd, np.concatenate(hrows), np.concatenate(hcols))
     H = ca.sparsity_cast(ca.vertcat(*hvals)[permH.tolist()], spH)
-    hess_lag = ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [H],
-                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-    return {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess_lag}
+    hess_lag = A.function("nlp_hess_l", [x, p, lam_f, lam_g], [H],
+                          ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    return lambda threads=1: {"grad_f": grad_f(threads), "jac_g": jac_g(threads), "hess_lag": hess_lag(threads)}

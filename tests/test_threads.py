@@ -34,6 +34,15 @@ def test_threaded_node_evaluations_equal_the_serial_ones_bit_for_bit(s3100):
         for u, v in zip(a, b):
             np.testing.assert_array_equal(u, v, err_msg=k)
     np.testing.assert_array_equal(np.array(d1["_dpp"](x, p, 0.7, lam)), np.array(d3["_dpp"](x, p, 0.7, lam)))
+    # the simultaneous NLP (the design as variables) too
+    free = LapOCP(s3100, ds=10.0, free_design=True, ipopt=IpoptSettings(threads=1))
+    build = nlp_derivative_builder(free.tr, free.car)
+    f1, f2 = build(1), build(2)
+    xf = rng.uniform(0.1, 0.9, free.tr.nx)
+    lamf = rng.standard_normal(free.tr.nlp["g"].shape[0])
+    for k, args in (("grad_f", (xf, [])), ("jac_g", (xf, [])), ("hess_lag", (xf, [], 0.7, lamf))):
+        for u, v in zip(_outs(f1[k](*args)), _outs(f2[k](*args))):
+            np.testing.assert_array_equal(u, v, err_msg=f"free design {k}")
 
 
 def test_threads_do_not_change_the_warm_re_solve(s3100):
