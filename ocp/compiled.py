@@ -235,10 +235,9 @@ class CompiledLapOCP(LapOCP):
         ext = {k: ca.external(f"{PREFIX}_lap_{k.lstrip('_')}", lib)
                for k, f in self._derivs.items() if isinstance(f, ca.Function)}
         self._oracle = ca.external(ORACLE, lib)
-        opts = dict(self._opts)
-        opts.update({k: ext[k] for k in NLPSOL_KEYS})
-        self._opts = opts
-        self._opts_serial = dict(self._opts_serial, **{k: ext[k] for k in NLPSOL_KEYS})
+        # one option set: the library's functions evaluate in one thread, raced or not
+        opts = dict(self._opts_serial, **{k: ext[k] for k in NLPSOL_KEYS})
+        self._opts = self._opts_serial = opts
         self._vm_derivs = self._derivs
         self._derivs = {**self._derivs, **ext}
         self._derivs_par = self._derivs  # the library evaluates in one thread

@@ -202,13 +202,11 @@ class TrackEvaluator:
     def __init__(self, job: TrackJob):
         t0 = time.perf_counter()
         self.job = job
-        # the season spreads its tracks over the cores: a track's cold solves do not race their
-        # guesses on a second core (ocp.race) unless asked to,
+        # the season spreads its tracks over the cores: unless asked to, a track's cold solves do
+        # not race their guesses on a second core (ocp.race), nor evaluate on more than one thread
         ipopt = job.ipopt or IpoptSettings()
-        if ipopt.race is None:
-            ipopt = dataclasses.replace(ipopt, race=False)
-        if ipopt.threads is None:  # nor evaluate its nodes on more than one thread
-            ipopt = dataclasses.replace(ipopt, threads=1)
+        ipopt = dataclasses.replace(ipopt, race=False if ipopt.race is None else ipopt.race,
+                                    threads=1 if ipopt.threads is None else ipopt.threads)
         self.ocp = LapOCP(job.track, job.ds, job.model, job.car, ipopt=ipopt)
         self.name = job.track.name
         self.accepted = None  # Warm of the accepted iterate

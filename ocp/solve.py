@@ -78,6 +78,12 @@ class IpoptSettings:
         return o
 
 
+def _nlpsol_derivatives(derivs: dict) -> dict:
+    """The ``grad_f``/``jac_g``/``hess_lag`` options of ``nlpsol`` in a derivative set (the
+    ``_``-prefixed entries are the gradient's own)."""
+    return {k: f for k, f in derivs.items() if not k.startswith("_")}
+
+
 # MUMPS for the warm re-solves: AMD ordering, no maximum-transversal permutation, no scaling
 WARM_MUMPS = {"mumps_pivot_order": 0, "mumps_permuting_scaling": 0, "mumps_scaling": 0}
 
@@ -140,16 +146,15 @@ class LapOCP:
         self.hand_derivatives = nlp_model.symbolic
         self._sens = None
         self.threads = 1
-        self._opts_serial = opts
         if self.hand_derivatives:
             # the raced solves evaluate in one thread each (ocp.race.eval_threads), the others
             # in self.threads; the serial set is also the one exported to C
             derivatives = nlp_derivative_builder(self.tr, self.car)
             self._derivs = derivatives(1)
-            self._opts_serial = dict(opts, **{k: f for k, f in self._derivs.items() if not k.startswith("_")})
             self.threads = _race.eval_threads(self.ipopt.threads)
             self._derivs_par = derivatives(self.threads) if self.threads > 1 else self._derivs
-            opts = dict(opts, **{k: f for k, f in self._derivs_par.items() if not k.startswith("_")})
+            self._opts_serial = dict(opts, **_nlpsol_derivatives(self._derivs))
+            opts = dict(opts, **_nlpsol_derivatives(self._derivs_par))
         else:
             opts["expand"] = expand and self.model.symbolic
             self._opts_serial = opts
@@ -398,9 +403,7 @@ class LapOCP:
         lam_p = np.array(sol["lam_p"]).ravel()
         if not any(self.tr.reg):
             return -lam_p * self.tr.T_ref
-        if self._sens is None:
-            self._sens = RegularisationSensitivity(self.tr, self._derivs_par)
-        dR = self._sens.dR_dp(x, theta, np.array(sol["lam_g"]).ravel(), np.array(sol["lam_x"]).ravel())
+        dR = self._sensitivity().dR_dp(x, theta, np.array(sol["lam_g"]).ravel(), np.array(sol["lam_x"]).ravel())
         return (-lam_p - dR) * self.tr.T_ref
 
     def design_hessian(self) -> np.ndarray:
@@ -433,11 +436,15 @@ class LapOCP:
                                "(an external or vlm aero model)")
         return self._reduced_hessian()
 
-    def _reduced_hessian(self) -> np.ndarray:
+    def _sensitivity(self) -> RegularisationSensitivity:
+        """The adjoint machinery of the gradient and the design Hessian, built on first use."""
         if self._sens is None:
             self._sens = RegularisationSensitivity(self.tr, self._derivs_par)
+        return self._sens
+
+    def _reduced_hessian(self) -> np.ndarray:
         last = self._last
-        _, H = self._sens.analyse(last.x, self._last_p, last.lam_g, last.lam_x, hessian=True)
+        _, H = self._sensitivity().analyse(last.x, self._last_p, last.lam_g, last.lam_x, hessian=True)
         return H * self.tr.T_ref
 
     def _design_gradient_free(self) -> np.ndarray:
