@@ -9,10 +9,11 @@ loaded with ``casadi.external`` and passed to ``nlpsol`` -- the oracle as the NL
 derivatives as the ``grad_f``/``jac_g``/``hess_lag`` options -- so Ipopt performs the very same
 floating-point operations as the uncompiled solve (same iterates, same iteration count).
 
-``lam_p`` (the multiplier gradient) is computed by nlpsol from the oracle's reverse derivative,
-which the library provides as ``adj1_winglap_lap_fg``; the regularisation correction of
-:mod:`ocp.sensitivity` calls the compiled ``hess_lag``, ``jac_g`` and ``_dp``.  So
-``LapResult.dT_dtheta`` comes out of the same code path as for :class:`LapOCP`.
+``lam_p`` (the multiplier gradient) and the regularisation correction of :mod:`ocp.sensitivity`
+call the compiled ``hess_lag``, ``jac_g`` and ``_dp`` (the oracle's reverse derivative, which the
+library provides as ``adj1_winglap_lap_fg``, is what nlpsol would use for ``lam_p`` if the OCP
+left it to nlpsol).  So ``LapResult.dT_dtheta`` comes out of the same code path as for
+:class:`LapOCP`.
 
 Cache: ``$WINGLAP_CACHE_DIR/compiled`` if that variable is set, else
 ``~/.cache/winglap/compiled``; one directory per problem, keyed on the track geometry (hash of

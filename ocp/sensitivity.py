@@ -182,15 +182,32 @@ class RegularisationSensitivity:
         K = self._matrix(x, p, lam_g, lam_x, ordered=True)
         return _Permuted(spla.splu(K, permc_spec="NATURAL"), self._order)
 
-    def analyse(self, x, p, lam_g, lam_x, hessian: bool = False):
+    def gradient(self, x, p, lam_g, lam_x, correction: bool = True):
+        """``(lam_p, dR*/dp)`` at a solution, from one evaluation of the parameter derivatives.
+
+        ``lam_p = -(df/dp + g_p' lam_g)`` is the multiplier of p as CasADi's ``nlpsol`` returns it
+        (``dJ*/dp = -lam_p``); the lap NLP's objective does not depend on p (:class:`LapOCP`
+        checks before it leaves ``lam_p`` to this method), so it is ``-g_p' lam_g``: ~1 ms here
+        against 16 ms for nlpsol's reverse sweep of the whole NLP at ds 2 on synthetic-3100.
+        ``dR*/dp`` is the regularisation's share (:meth:`analyse`); zeros without ``correction``.
+        """
+        Lxp, gp = self._mixed(x, p, lam_g)
+        lam_p = -(lam_g @ gp)
+        if not correction:
+            return lam_p, np.zeros_like(lam_p)
+        return lam_p, self.analyse(x, p, lam_g, lam_x, B=np.vstack([Lxp, gp]))[0]
+
+    def analyse(self, x, p, lam_g, lam_x, hessian: bool = False, B: np.ndarray | None = None):
         """``(dR*/dp, d2J*/dp2 or None)`` from one factorisation of the KKT matrix.
 
         ``d2J*/dp2 = L_pp - B' K^-1 B`` with ``B = [L_xp; g_p]`` is the reduced
         Hessian of the optimal objective (the lap-time Hessian up to the small
         regularisation's second-order share), for Newton steps on the design.
+        ``B`` if the caller has evaluated it already.
         """
         lu = self._kkt(x, p, lam_g, lam_x)
-        B = np.vstack(self._mixed(x, p, lam_g))
+        if B is None:
+            B = np.vstack(self._mixed(x, p, lam_g))
         y = lu.solve(np.concatenate([self.grad_R(x), np.zeros(B.shape[0] - x.size)]))
         dR = -(y @ B)
         if not hessian:
@@ -198,7 +215,3 @@ class RegularisationSensitivity:
         Lpp = np.array(ca.DM(self._derivs["_dpp"](x, p, 1.0, lam_g)).full())
         Hred = Lpp - B.T @ lu.solve(B)
         return dR, 0.5 * (Hred + Hred.T)
-
-    def dR_dp(self, x: np.ndarray, p: np.ndarray, lam_g: np.ndarray, lam_x: np.ndarray) -> np.ndarray:
-        """``dR*/dp`` by one adjoint solve with the primal-dual KKT matrix (see :meth:`_kkt`)."""
-        return self.analyse(x, p, lam_g, lam_x)[0]

@@ -126,6 +126,24 @@ def test_node_ordered_kkt_solve_equals_superlu_on_the_matrix(coarse):
         assert np.abs(K @ y - b).max() <= 1e-9 * np.abs(b).max()
 
 
+def test_own_lam_p_equals_the_lagrangian_gradient_in_p(coarse):
+    """The OCP takes lam_p from its hand-built parameter derivatives, not from nlpsol: it must be
+    -(d/dp)(f + lam_g' g) at the solution, which CasADi's AD of the NLP expression gives here
+    (what nlpsol's own lam_p is)."""
+    ocp, r = coarse
+    assert ocp.own_lam_p and r.iterations >= 1
+    for o in (ocp._opts, ocp._opts_serial):
+        assert o["calc_lam_p"] is False and o["no_nlp_grad"] is True
+    nlp, last = ocp.tr.nlp, ocp._last
+    lam = ca.MX.sym("lam_g", nlp["g"].shape[0])
+    Lp = ca.Function("Lp", [nlp["x"], nlp["p"], lam], [ca.gradient(nlp["f"] + ca.dot(lam, nlp["g"]), nlp["p"])])
+    ref = np.array(Lp(last.x, r.design, last.lam_g)).ravel() * ocp.tr.T_ref
+    assert np.abs(r.dJ_dtheta - ref).max() <= 1e-12 * np.abs(ref).max()
+    # dT/dtheta is that gradient less the regularisation's share (0.1-1 % of it), not equal to it
+    rel = np.abs(r.dT_dtheta - r.dJ_dtheta).max() / np.abs(ref).max()
+    assert 1e-5 < rel < 5e-2
+
+
 @pytest.mark.slow
 def test_multiplier_gradient_every_entry_synthetic(s3100):
     ocp = LapOCP(s3100, ds=2.0, ipopt=IpoptSettings(tol=1e-11))
