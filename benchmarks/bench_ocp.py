@@ -3,7 +3,7 @@
 Wall time = building the NLP + the Ipopt solve (imports excluded), as reported
 by ``winglap solve``'s ``solve_wall_s``.
 
-    python benchmarks/bench_ocp.py [--repeat 3] [--skip-fd] [--skip-scaling]
+    python benchmarks/bench_ocp.py [--repeat 3] [--skip-fd] [--skip-scaling] [--compiled]
 """
 from __future__ import annotations
 
@@ -27,15 +27,15 @@ from tracks import load_track  # noqa: E402
 SHARED = ROOT.parent / "shared" / "tracks"
 
 
-def cold(track, ds, race=None):
+def cold(track, ds, race=None, make=LapOCP):
     t0 = time.perf_counter()
-    ocp = LapOCP(track, ds=ds, ipopt=IpoptSettings(race=race))
+    ocp = make(track, ds=ds, ipopt=IpoptSettings(race=race))
     r = ocp.solve()
     return time.perf_counter() - t0, r, ocp
 
 
-def median_cold(track, ds, repeat, race=None):
-    runs = [cold(track, ds, race) for _ in range(repeat)]
+def median_cold(track, ds, repeat, race=None, make=LapOCP):
+    runs = [cold(track, ds, race, make) for _ in range(repeat)]
     walls = [w for w, _, _ in runs]
     return statistics.median(walls), runs[-1][1], runs[-1][2]
 
@@ -49,11 +49,36 @@ def how(r) -> str:
                                  f"{a['iterations']} it" for a in raced)
 
 
+def warm_line(ocp, repeat, w_race, w_one, label=""):
+    """Warm re-solves after a 1, 2, ... mm chord change, each from the baseline solution, and
+    their ratio to the faster and to the raced cold solve."""
+    th = ocp.space.baseline.copy()
+    th[0] += 0.002
+    ocp.solve()
+    ocp.solve(th, warm=True)  # builds the warm solver
+    ws = []
+    for k in range(repeat):
+        th2 = ocp.space.baseline.copy()
+        th2[0] += 0.001 * (k + 1)
+        ocp.solve()  # fresh base point
+        t0 = time.perf_counter()
+        rw = ocp.solve(th2, warm=True)
+        ws.append((time.perf_counter() - t0, rw.iterations, rw.gradient_wall_s))
+    tw = statistics.median([x for x, _, _ in ws])
+    print(f"{label}warm re-solve after a {' / '.join(str(k + 1) for k in range(repeat))} mm chord change: "
+          f"{' / '.join(f'{x:.2f}' for x, _, _ in ws)} s, {' / '.join(str(i) for _, i, _ in ws)} it (gradient "
+          f"{statistics.median([g for _, _, g in ws]) * 1e3:.0f} ms of each; {ocp.threads} evaluation threads); "
+          f"median {tw:.2f} s = {100 * tw / min(w_race, w_one):.1f} % of the faster cold solve (target <= 15 %; "
+          f"{100 * tw / w_race:.1f} % of the raced one)")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--skip-fd", action="store_true")
     ap.add_argument("--skip-scaling", action="store_true")
+    ap.add_argument("--compiled", action="store_true",
+                    help="also the cold and warm solves of the compiled NLP (gcc; the library is cached)")
     a = ap.parse_args(argv)
 
     s3100 = load_track("synthetic-3100")
@@ -75,23 +100,14 @@ def main(argv=None):
           f"(target <= 5 %; first call incl. building {first.gradient_wall_s * 1e3:.0f} ms); a 31-solve "
           f"finite-difference gradient costs ~{31 * w:.0f} s -> {31 * w / tg:.0f}x more")
 
-    # warm start after a small design change
-    th = ocp2.space.baseline.copy()
-    th[0] += 0.002
-    ocp2.solve(th, warm=True)  # builds the warm solver
-    ws = []
-    for k in range(a.repeat):
-        th2 = ocp2.space.baseline.copy()
-        th2[0] += 0.001 * (k + 1)
-        base = ocp2.solve()  # fresh base point
-        t0 = time.perf_counter()
-        rw = ocp2.solve(th2, warm=True)
-        ws.append((time.perf_counter() - t0, rw.iterations, rw.gradient_wall_s))
-    tw = statistics.median([x for x, _, _ in ws])
-    print(f"warm re-solve after a {' / '.join(str(k + 1) for k in range(a.repeat))} mm chord change: {' / '.join(f'{x:.2f}' for x, _, _ in ws)} s, "
-          f"{' / '.join(str(i) for _, i, _ in ws)} it (gradient {statistics.median([g for _, _, g in ws]) * 1e3:.0f} ms "
-          f"of each; {ocp2.threads} evaluation threads); median {tw:.2f} s = {100 * tw / w:.1f} % of the faster "
-          f"cold solve (target <= 15 %; {100 * tw / w_race:.1f} % of the raced one)")
+    warm_line(ocp2, a.repeat, w_race, w_one)
+    if a.compiled:
+        from ocp.compiled import compiled_ocp
+        compiled_ocp(s3100, ds=2.0)  # builds the library or finds it in the cache: not timed
+        cw_race, _, _ = median_cold(s3100, 2.0, a.repeat, make=compiled_ocp)
+        cw_one, _, cocp = median_cold(s3100, 2.0, a.repeat, race=False, make=compiled_ocp)
+        print(f"compiled (--compiled, cached library): cold {cw_race:.2f} s raced, {cw_one:.2f} s in one process")
+        warm_line(cocp, a.repeat, cw_race, cw_one, "compiled ")
 
     if SHARED.exists():
         cat = load_track(SHARED / "Catalunya.csv")

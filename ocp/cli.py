@@ -19,6 +19,10 @@ class CLIError(Exception):
     """An error to report as one line on stderr."""
 
 
+DESIGN_HELP = "'baseline', a JSON file {name: value}, or name=value overrides of the baseline"
+TRACK_HELP = "bundled name, TUMFTM name or CSV path"
+
+
 def _emit(args, obj: dict, human: Callable[[dict], str]) -> None:
     if getattr(args, "json", False):
         print(json.dumps(obj, default=_json_default))
@@ -192,8 +196,7 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
     a = sub.add_parser("aero", help="wing aero of a design")
-    a.add_argument("--design", nargs="+", default=None, metavar="D",
-                   help="'baseline', a JSON file {name: value}, or name=value overrides")
+    a.add_argument("--design", nargs="+", default=None, metavar="D", help=DESIGN_HELP)
     a.add_argument("--model", default=DEFAULT_LAP_MODEL,
                    help=f"aero model: {', '.join(model_names())}, or external:module:function[:jacobian]")
     common(a)
@@ -205,12 +208,12 @@ def build_parser() -> argparse.ArgumentParser:
     common(tl)
     tl.set_defaults(func=cmd_track_list)
     ts = tsub.add_parser("show", help="facts about one track")
-    ts.add_argument("track", metavar="T", help="bundled name, TUMFTM name or CSV path")
+    ts.add_argument("track", metavar="T", help=TRACK_HELP)
     common(ts)
     ts.set_defaults(func=cmd_track_show)
     so = sub.add_parser("solve", help="minimum-time lap at one design, with dT/dtheta")
-    so.add_argument("--track", required=True, metavar="T", help="bundled name, TUMFTM name or CSV path")
-    so.add_argument("--design", nargs="+", default=None, metavar="D")
+    so.add_argument("--track", required=True, metavar="T", help=TRACK_HELP)
+    so.add_argument("--design", nargs="+", default=None, metavar="D", help=DESIGN_HELP)
     so.add_argument("--ds", type=float, default=2.0, help="grid step [m] (default 2.0)")
     so.add_argument("--aero", default=DEFAULT_LAP_MODEL,
                     help=f"aero model: {', '.join(model_names())}, or external:module:function[:jacobian] "
@@ -223,9 +226,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="with --compiled: if the C compiler is missing or fails, solve uncompiled")
     so.set_defaults(func=cmd_solve)
     sh = sub.add_parser("shoot", help="JAX forward-shooting lap time and its jax.grad")
-    sh.add_argument("--track", required=True, metavar="T")
-    sh.add_argument("--design", nargs="+", default=None, metavar="D")
-    sh.add_argument("--aero", default=DEFAULT_LAP_MODEL)
+    sh.add_argument("--track", required=True, metavar="T", help=TRACK_HELP)
+    sh.add_argument("--design", nargs="+", default=None, metavar="D", help=DESIGN_HELP)
+    sh.add_argument("--aero", default=DEFAULT_LAP_MODEL,
+                    help=f"aero model: {', '.join(model_names())} (default {DEFAULT_LAP_MODEL})")
     sh.add_argument("--reference", default="centre", help="reference line of the driver (default centre)")
     common(sh)
     sh.set_defaults(func=cmd_shoot)
