@@ -51,10 +51,9 @@ def how(r) -> str:
 
 def warm_line(ocp, repeat, w_race, w_one, label=""):
     """Warm re-solves after a 1, 2, ... mm chord change, each from the baseline solution, and
-    their ratio to the faster and to the raced cold solve."""
+    their ratio to the faster and to the raced cold solve.  ``ocp`` has been solved."""
     th = ocp.space.baseline.copy()
     th[0] += 0.002
-    ocp.solve()
     ocp.solve(th, warm=True)  # builds the warm solver
     ws = []
     for k in range(repeat):

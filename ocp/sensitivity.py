@@ -187,8 +187,9 @@ class RegularisationSensitivity:
 
         ``lam_p = -(df/dp + g_p' lam_g)`` is the multiplier of p as CasADi's ``nlpsol`` returns it
         (``dJ*/dp = -lam_p``); the lap NLP's objective does not depend on p (:class:`LapOCP`
-        checks before it leaves ``lam_p`` to this method), so it is ``-g_p' lam_g``: ~1 ms here
-        against 16 ms for nlpsol's reverse sweep of the whole NLP at ds 2 on synthetic-3100.
+        checks before it leaves ``lam_p`` to this method), so it is ``-g_p' lam_g``: one product
+        with the ``g_p`` that the regularisation's share needs anyway (~10 ms to evaluate at ds 2
+        on synthetic-3100, against 16 ms for nlpsol's reverse sweep of the whole NLP on top).
         ``dR*/dp`` is the regularisation's share (:meth:`analyse`); zeros without ``correction``.
         """
         Lxp, gp = self._mixed(x, p, lam_g)
