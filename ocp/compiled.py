@@ -246,7 +246,7 @@ class CompiledLapOCP(LapOCP):
         self._sens = None
         # every solver of the OCP (cold, budget, warm, race) solves the library's oracle
         self._nlp = self._oracle
-        self._warm_solver, self._budget, self._racers = None, None, {}
+        self._warm_solver, self._warm_near_solver, self._budget, self._racers = None, None, None, {}
         self.solver = ca.nlpsol("lap_compiled", "ipopt", self._oracle, opts)
 
 

@@ -32,6 +32,9 @@ class LapResult:
     dJ_dtheta: np.ndarray | None = field(default=None, repr=False)  # -lam_p: gradient of the NLP objective [s/unit]
     # cold starts: one entry per Ipopt start (friction margin of the guess, status, iterations)
     attempts: list = field(default_factory=list)
+    # warm starts: from where and with which barrier ("primal-dual": the previous point as it is;
+    # "tangent, ...": the tangential predictor, see ocp.sensitivity.Tangent); "" for cold starts
+    warm_mode: str = ""
 
     @property
     def v_max_kmh(self) -> float:

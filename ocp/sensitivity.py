@@ -110,6 +110,54 @@ class _Permuted:
         return y
 
 
+class Tangent:
+    """The first-order change of a solution with the NLP parameter (sIPOPT's predictor).
+
+    At a solution ``(x, lam_g, lam_x)`` of the barrier problem the primal-dual point moves
+    with the parameter as ``K [dx; dlam_g] = -B dp`` (the KKT matrix ``K`` and ``B = [L_xp;
+    g_p]`` of :meth:`RegularisationSensitivity.analyse`), and the bound multipliers, which
+    ``K`` has eliminated into ``Sigma_x``, as ``dlam_x = Sigma_x dx`` (for a lower bound
+    ``lam_x = -z`` with ``z (x - lb) = mu``; for an upper one ``lam_x = z`` with ``z (ub - x)
+    = mu``).  The gradient factorises ``K`` anyway, so a prediction costs one solve with
+    it (~4 ms on synthetic-3100 at ds 2).
+
+    The linear model does not know where the active set changes: a variable it moves past
+    a bound is put on the bound (Ipopt pushes it inside) and a bound or inequality
+    multiplier it moves through zero keeps its sign at a thousandth of its size (the
+    constraint is leaving the active set).  :meth:`predict` counts those sign changes:
+    the larger the count, the further the new solution is from the linear model.
+    """
+
+    def __init__(self, tr, lu, B: np.ndarray, x, p, lam_x, lam_g):
+        self.tr, self._lu, self._B = tr, lu, B
+        self.x, self.p, self.lam_x, self.lam_g = x, np.asarray(p, float).copy(), lam_x, lam_g
+        dist = np.where(lam_x < 0, x - tr.lbx, tr.ubx - x)
+        self._sig_x = np.where(tr.lbx == tr.ubx, 0.0, np.abs(lam_x) / np.maximum(dist, 1e-300))
+        self._ineq = tr.lbg != tr.ubg
+
+    def matches(self, x, p, lam_x, lam_g) -> bool:
+        """Whether this is the tangent at that point (by value)."""
+        return all(np.array_equal(a, b) for a, b in ((self.x, x), (self.p, np.asarray(p, float)),
+                                                      (self.lam_x, lam_x), (self.lam_g, lam_g)))
+
+    def predict(self, p) -> tuple[np.ndarray, np.ndarray, np.ndarray, int] | None:
+        """``(x, lam_x, lam_g, sign changes)`` predicted at parameter ``p``; None if the linear
+        solve is not finite (a singular KKT matrix)."""
+        tr, nx = self.tr, self.x.size
+        dz = -self._lu.solve(self._B @ (np.asarray(p, float) - self.p))
+        if not np.all(np.isfinite(dz)):
+            return None
+        dx, dl = dz[:nx], dz[nx:]
+        x = np.clip(self.x + dx, tr.lbx, tr.ubx)
+        lam_x = self.lam_x + self._sig_x * dx
+        flip_x = np.sign(lam_x) != np.sign(self.lam_x)
+        lam_x = np.where(flip_x, 1e-3 * self.lam_x, lam_x)
+        lam_g = self.lam_g + dl
+        flip_g = self._ineq & (np.sign(lam_g) != np.sign(self.lam_g))
+        lam_g = np.where(flip_g, 1e-3 * self.lam_g, lam_g)
+        return x, lam_x, lam_g, int(flip_x.sum() + flip_g.sum())
+
+
 class RegularisationSensitivity:
     """Builds (once per NLP) the pieces of the adjoint solve for ``dR*/dp``."""
 
@@ -121,6 +169,8 @@ class RegularisationSensitivity:
         self._dp = _Eval(derivs["_dp"])
         self._order = self._node_order()
         self._patterns: dict = {}
+        # the Tangent of the last solution analysed (its factorised KKT matrix): one at a time
+        self.tangent: Tangent | None = None
 
     def _mixed(self, x, p, lam_g):
         """d(grad_x L)/dp (7N x np) and dg/dp (8N x np), through the 3 car-aero values."""
@@ -204,11 +254,14 @@ class RegularisationSensitivity:
         ``d2J*/dp2 = L_pp - B' K^-1 B`` with ``B = [L_xp; g_p]`` is the reduced
         Hessian of the optimal objective (the lap-time Hessian up to the small
         regularisation's second-order share), for Newton steps on the design.
-        ``B`` if the caller has evaluated it already.
+        ``B`` if the caller has evaluated it already.  Keeps the factorisation as
+        :attr:`tangent` (the warm starts' predictor).
         """
+        self.tangent = None  # the previous one's memory is free before the new factorisation
         lu = self._kkt(x, p, lam_g, lam_x)
         if B is None:
             B = np.vstack(self._mixed(x, p, lam_g))
+        self.tangent = Tangent(self.tr, lu, B, x, p, lam_x, lam_g)
         y = lu.solve(np.concatenate([self.grad_R(x), np.zeros(B.shape[0] - x.size)]))
         dR = -(y @ B)
         if not hessian:

@@ -57,6 +57,12 @@ class IpoptSettings:
     guess_margin: float = 0.9
     # warm starts: after this many iterations without convergence, solve cold instead (0: never)
     warm_fallback_after: int = 100
+    # warm starts from the OCP's last solution: from the tangential predictor (ocp.sensitivity.
+    # Tangent, the first-order update of the primal-dual point for the design change) ...
+    warm_tangent: bool = True
+    # ... and with the barrier held at its final value (monotone) when the predictor changes the
+    # sign of at most this many multipliers (active-set changes); Ipopt's adaptive barrier otherwise
+    tangent_max_flips: int = 5
     # race the first two cold guesses on two cores (None: when a core is free, see ocp.race)
     race: bool | None = None
     # threads evaluating the node functions in solves that do not race (None: the usable cores,
@@ -90,11 +96,13 @@ WARM_MUMPS = {"mumps_pivot_order": 0, "mumps_permuting_scaling": 0, "mumps_scali
 
 @dataclass
 class Warm:
-    """A previous solution to start from (primal and dual)."""
+    """A previous solution to start from (primal and dual); ``p``: the NLP parameter it was
+    solved at (None if unknown: then no tangential predictor, see :meth:`LapOCP.solve`)."""
 
     x: np.ndarray
     lam_x: np.ndarray
     lam_g: np.ndarray
+    p: np.ndarray | None = None
 
 
 class LapOCP:
@@ -171,6 +179,7 @@ class LapOCP:
         self.solver = ca.nlpsol("lap", "ipopt", self._nlp, opts)
         self._opts = opts
         self._warm_solver = None
+        self._warm_near_solver = None
         self._budget = None  # the cold solver with the restart budget, built on first need
         self._racers: dict = {}  # the race's solvers, built on first need (see ocp.race)
         self._race_board = None
@@ -244,10 +253,18 @@ class LapOCP:
         if not self.free_design:
             args["p"] = p
         if isinstance(warm, Warm):
-            args.update(x0=warm.x, lam_x0=warm.lam_x, lam_g0=warm.lam_g)
+            start, solver, mode = warm, self._warm(), "primal-dual"
+            pred = self._predict(warm, p)
+            if pred is not None:
+                start, flips = pred
+                near = flips <= self.ipopt.tangent_max_flips
+                solver = self._warm_near() if near else solver
+                mode = f"tangent, {flips} active-set changes, {'monotone' if near else 'adaptive'} barrier"
+            args.update(x0=start.x, lam_x0=start.lam_x, lam_g0=start.lam_g)
             opts_warm = True
-            sol = self._warm()(**args)
-            stats = dict(self._warm().stats())
+            sol = solver(**args)
+            stats = dict(solver.stats())
+            stats["warm_mode"] = mode
             budget = self.ipopt.warm_fallback_after
             if budget and stats.get("return_status") not in OK_STATUSES \
                     and int(stats.get("iter_count", 0)) >= budget:
@@ -258,6 +275,7 @@ class LapOCP:
                 stats["attempts"] = [{"friction_margin": None, "status": "warm start abandoned",
                                       "iterations": warm_it}] + stats["attempts"]
                 stats["iter_count"] += warm_it
+                stats["warm_mode"] = f"{mode}, abandoned for a cold start"
                 opts_warm = False
         else:
             opts_warm = False
@@ -272,7 +290,8 @@ class LapOCP:
                 f"{stats.get('iter_count', '?')} iterations): worst constraint violation "
                 f"{viol:.2e} ({name}) at s = {s_w:.1f} m",
                 status, s_w, stats)
-        self._last = Warm(x, np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel())
+        self._last = Warm(x, np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel(),
+                          None if self.free_design else np.array(p, float))
         self._last_theta = theta
         self._last_p = p
         if self.free_design:
@@ -289,6 +308,7 @@ class LapOCP:
             grad_wall = time.perf_counter() - tg
         res = self._result(x, theta_opt, grad, stats, wall, opts_warm)
         res.attempts = list(stats.get("attempts", []))
+        res.warm_mode = stats.get("warm_mode", "")
         res.objective = float(sol["f"]) * self.tr.T_ref
         res.gradient_wall_s = grad_wall
         if not self.free_design:
@@ -395,6 +415,42 @@ class LapOCP:
         if self._warm_solver is None:
             self._warm_solver = self._variant("lap_warm", self.warm_ipopt_options())
         return self._warm_solver
+
+    def _predict(self, warm: Warm, p) -> tuple[Warm, int] | None:
+        """The tangential predictor's start at parameter ``p`` and its count of active-set changes
+        (see :class:`ocp.sensitivity.Tangent`), or None (then the plain warm start): without
+        ``IpoptSettings.warm_tangent``, for the simultaneous NLP, an external aero model, or a
+        ``warm`` that does not say its parameter.  The factorisation the last gradient left is
+        reused when ``warm`` is that solution (compared by value, so a copy shipped between
+        processes counts); otherwise it is made here (~75 ms at ds 2 on synthetic-3100).
+        Either way the start is a function of ``warm`` and ``p`` alone, so a season's results do
+        not depend on which process solved what before."""
+        if not self.ipopt.warm_tangent or self.free_design or not self.hand_derivatives or warm.p is None:
+            return None
+        sens = self._sensitivity()
+        tan = sens.tangent
+        if tan is None or not tan.matches(warm.x, warm.p, warm.lam_x, warm.lam_g):
+            sens.analyse(warm.x, warm.p, warm.lam_g, warm.lam_x)
+            tan = sens.tangent
+        pred = tan.predict(p)
+        if pred is None:
+            return None
+        x, lam_x, lam_g, flips = pred
+        return Warm(x, lam_x, lam_g, np.array(p, float)), flips
+
+    def _warm_near(self):
+        """The warm solver for a predicted start near the new solution: the barrier held at Ipopt's
+        floor ``mu_min`` (monotone), where the previous solve ended, instead of the adaptive
+        barrier's re-centring.  Measured on 13 design changes on each of synthetic-3100 (ds 2),
+        Spielberg and Monza (ds 2.5): fewer iterations for the small changes; for changes that
+        move many constraints in or out of the active set a fixed tiny barrier crawls (Monza, 0.3
+        deg of wing incidence: 163 iterations against 18 adaptive), hence
+        ``IpoptSettings.tangent_max_flips``."""
+        if self._warm_near_solver is None:
+            mu = float(self.ipopt.options().get("mu_min", 1e-11))
+            self._warm_near_solver = self._variant(
+                "lap_warm_near", dict(self.warm_ipopt_options(), mu_strategy="monotone", mu_init=mu))
+        return self._warm_near_solver
 
     def warm_ipopt_options(self) -> dict:
         """The Ipopt options the warm re-solves add to the cold ones (``IpoptSettings.extra``
