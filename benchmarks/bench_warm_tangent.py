@@ -5,9 +5,10 @@ ones of wing incidence, 10 mm chord and 3 mm Gurney) on each track, three warm s
 baseline solution:
 
 * ``plain``: the previous primal-dual point as it is (``IpoptSettings(warm_tangent=False)``);
-* ``tangent+adaptive``: the tangential predictor with Ipopt's adaptive barrier (``tangent_max_flips=-1``);
-* ``default``: the product's rule: the predictor, with the barrier held at its floor while the predictor
-  changes at most ``tangent_max_flips`` multiplier signs (active-set changes), adaptive otherwise.
+* ``tangent``: the tangential predictor with the barrier held at its floor, whatever the change
+  (``tangent_max_flips`` unlimited);
+* ``default``: the product's rule: the tangent while the predictor changes at most
+  ``tangent_max_flips`` multiplier signs (active-set changes), the plain start otherwise.
 
 Prints per change the predictor's count of active-set changes, each start's iterations and wall time,
 and per track the totals over the small and the large changes.  Each timed solve follows the
@@ -32,7 +33,7 @@ SHARED = ROOT.parent / "shared" / "tracks"
 SMALL = [("chord", 0.001), ("chord", 0.002), ("chord", 0.003), ("chord", 0.005), ("chord", -0.002),
          ("flap1_deg", 0.5), ("gurney_mm", 1.0), ("span", 0.01), ("flap2_deg", 1.0)]
 LARGE = [("wing_AoA_deg", 0.3), ("wing_AoA_deg", -0.3), ("chord", 0.01), ("gurney_mm", 3.0)]
-MODES = ("plain", "tangent+adaptive", "default")
+MODES = ("plain", "tangent", "default")
 
 
 def _track(name: str):
@@ -56,12 +57,12 @@ def run_track(name: str, ds: float) -> dict:
             row, flips = [], None
             for mode in MODES:
                 ocp.ipopt.warm_tangent = mode != "plain"
-                ocp.ipopt.tangent_max_flips = -1 if mode == "tangent+adaptive" else default_flips
+                ocp.ipopt.tangent_max_flips = 10 ** 9 if mode == "tangent" else default_flips
                 ocp._sensitivity().analyse(base.x, base.p, base.lam_g, base.lam_x)  # as after the base solve
                 t0 = time.perf_counter()
                 r = ocp.solve(th, warm=base)
                 wall = time.perf_counter() - t0
-                if mode != "plain":
+                if mode == "tangent":
                     flips = r.warm_mode.split(", ")[1]
                 row.append(f"{r.iterations:3d} it {wall:5.2f} s")
                 tot[(mode, kind)][0] += r.iterations

@@ -57,11 +57,11 @@ class IpoptSettings:
     guess_margin: float = 0.9
     # warm starts: after this many iterations without convergence, solve cold instead (0: never)
     warm_fallback_after: int = 100
-    # warm starts from the OCP's last solution: from the tangential predictor (ocp.sensitivity.
-    # Tangent, the first-order update of the primal-dual point for the design change) ...
+    # warm starts: from the tangential predictor (ocp.sensitivity.Tangent, the first-order update of
+    # the primal-dual point for the design change) with the barrier held at its floor, when the
+    # predictor changes the sign of at most tangent_max_flips multipliers (active-set changes);
+    # otherwise, or with warm_tangent=False, from the previous point as it is (adaptive barrier)
     warm_tangent: bool = True
-    # ... and with the barrier held at its final value (monotone) when the predictor changes the
-    # sign of at most this many multipliers (active-set changes); Ipopt's adaptive barrier otherwise
     tangent_max_flips: int = 5
     # race the first two cold guesses on two cores (None: when a core is free, see ocp.race)
     race: bool | None = None
@@ -255,11 +255,11 @@ class LapOCP:
         if isinstance(warm, Warm):
             start, solver, mode = warm, self._warm(), "primal-dual"
             pred = self._predict(warm, p)
-            if pred is not None:
-                start, flips = pred
-                near = flips <= self.ipopt.tangent_max_flips
-                solver = self._warm_near() if near else solver
-                mode = f"tangent, {flips} active-set changes, {'monotone' if near else 'adaptive'} barrier"
+            if pred is not None and pred[1] <= self.ipopt.tangent_max_flips:
+                start, solver = pred[0], self._warm_near()
+                mode = f"tangent, {pred[1]} active-set changes, barrier held at its floor"
+            elif pred is not None:  # the linear model's active set is off: the previous point as it is
+                mode = f"primal-dual (the tangent changes {pred[1]} active-set members)"
             args.update(x0=start.x, lam_x0=start.lam_x, lam_g0=start.lam_g)
             opts_warm = True
             sol = solver(**args)
@@ -441,11 +441,11 @@ class LapOCP:
     def _warm_near(self):
         """The warm solver for a predicted start near the new solution: the barrier held at Ipopt's
         floor ``mu_min`` (monotone), where the previous solve ended, instead of the adaptive
-        barrier's re-centring.  Measured on 13 design changes on each of synthetic-3100 (ds 2),
-        Spielberg and Monza (ds 2.5): fewer iterations for the small changes; for changes that
-        move many constraints in or out of the active set a fixed tiny barrier crawls (Monza, 0.3
-        deg of wing incidence: 163 iterations against 18 adaptive), hence
-        ``IpoptSettings.tangent_max_flips``."""
+        barrier's re-centring.  ``benchmarks/bench_warm_tangent.py`` measures it on 13 design
+        changes on each of four tracks: for the small ones (at most ``tangent_max_flips``
+        active-set changes) fewer iterations than the plain warm start (Spielberg: 30 against 62
+        over nine changes); past that the linear model is off and a fixed tiny barrier crawls
+        (Monza, 0.3 deg of wing incidence: 163 iterations against 16 from the plain start)."""
         if self._warm_near_solver is None:
             mu = float(self.ipopt.options().get("mu_min", 1e-11))
             self._warm_near_solver = self._variant(

@@ -225,7 +225,7 @@ def test_warm_start_from_the_tangent_equals_a_cold_solve(s3100):
     th = REAR_WING.baseline.copy()
     th[REAR_WING.index("chord")] += 0.002
     w = ocp.solve(th, warm=True)
-    assert w.warm_start and w.warm_mode.startswith("tangent, ") and "monotone" in w.warm_mode
+    assert w.warm_start and w.warm_mode.startswith("tangent, ") and "floor" in w.warm_mode
     c = ocp.solve(th)
     assert w.lap_time == pytest.approx(c.lap_time, abs=1e-6)
     assert np.abs(w.dT_dtheta - c.dT_dtheta).max() <= 1e-4 * np.abs(c.dT_dtheta).max()
@@ -244,6 +244,11 @@ def test_warm_start_from_the_tangent_equals_a_cold_solve(s3100):
     off = LapOCP(s3100, ds=4.0, ipopt=IpoptSettings(race=False, warm_tangent=False))
     off.solve()
     assert off.solve(th, warm=True).warm_mode == "primal-dual"
+    # a change that moves more of the active set than tangent_max_flips: the plain start
+    ocp.ipopt.tangent_max_flips = -1
+    far = ocp.solve(th, warm=base)
+    assert far.warm_mode.startswith("primal-dual (the tangent changes ")
+    assert far.lap_time == pytest.approx(c.lap_time, abs=1e-6)
 
 
 def test_result_save_and_reload(coarse, tmp_path):
