@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sps
 import scipy.sparse.linalg as spla
+from scipy.linalg import lapack
 
 from .derivatives import blocks_to_rows
 
@@ -97,6 +99,75 @@ class _KKTPattern:
         return sps.csc_matrix((vals[self.gather], self.indices, self.indptr), shape=self.shape)
 
 
+class _BandedPeriodic:
+    """LU of the node-ordered KKT matrix as a band plus the periodic lap's wrap-around.
+
+    In node order the matrix is banded (15 sub- and super-diagonals at 15 rows per node) but
+    for the few entries that couple the last node to the first (the last interval's defect
+    and control-rate terms: 74 entries in 14 rows and columns).  So ``K = A + E C E'`` with
+    ``A`` the band, factorised by LAPACK's banded LU with partial pivoting (``gbtrf``), and
+    ``E`` the unit columns of those rows; the Woodbury identity adds the corner with one
+    m x m system (``Z = A^-1 E`` is m banded solves).  At 1550 nodes: 30 ms (the band 9 ms,
+    ``Z`` 16 ms, the check below 2 ms) against SuperLU's 44 ms in the same order.  :meth:`factor` returns None where ``gbtrf`` finds an exactly singular pivot or the
+    first solve's residual is not small: then the caller uses SuperLU.
+    """
+
+    def __init__(self, indices: np.ndarray, indptr: np.ndarray, n: int):
+        cols = np.repeat(np.arange(n), np.diff(indptr))
+        rows = indices.astype(np.int64)
+        off = cols - rows
+        self.corner = np.abs(off) > n // 2
+        band = ~self.corner
+        self.kl, self.ku = int(max(-off[band].min(), 0)), int(max(off[band].max(), 0))
+        self.ldab = 2 * self.kl + self.ku + 1
+        self.n = n
+        rb, cb = rows[band], cols[band]
+        self.pos = (self.kl + self.ku + rb - cb) + cb * self.ldab  # in the Fortran-ordered band array
+        rc, cc = rows[self.corner], cols[self.corner]
+        self.R = np.unique(np.concatenate([rc, cc]))
+        self.ri, self.ci = np.searchsorted(self.R, rc), np.searchsorted(self.R, cc)
+        self.E = np.zeros((n, self.R.size))
+        self.E[self.R, np.arange(self.R.size)] = 1.0
+
+    def factor(self, K: sps.csc_matrix, rtol: float = 1e-10):
+        ab = np.zeros(self.ldab * self.n)
+        ab[self.pos] = K.data[~self.corner]
+        ab = ab.reshape((self.ldab, self.n), order="F")
+        lub, piv, info = lapack.dgbtrf(ab, self.kl, self.ku, overwrite_ab=True)
+        if info != 0:
+            return None
+        C = np.zeros((self.R.size, self.R.size))
+        C[self.ri, self.ci] = K.data[self.corner]
+        Z, info = lapack.dgbtrs(lub, self.kl, self.ku, self.E, piv)
+        if info != 0:
+            return None
+        S = np.eye(self.R.size) + C @ Z[self.R]
+        try:
+            S_lu = sla.lu_factor(S, check_finite=True)
+        except (ValueError, sla.LinAlgError):
+            return None
+        f = _BandedFactor(self, lub, piv, C, Z, S_lu)
+        # a check on one right-hand side: the band's pivoting is partial, the corner's correction
+        # an m x m solve; a factorisation that does not reproduce K here is not used
+        b = np.random.default_rng(0).standard_normal(self.n)
+        y = f.solve(b)
+        if not np.all(np.isfinite(y)) or np.abs(K @ y - b).max() > rtol * np.abs(b).max() * max(1.0, np.abs(y).max()):
+            return None
+        return f
+
+
+class _BandedFactor:
+    def __init__(self, shape: _BandedPeriodic, lub, piv, C, Z, S_lu):
+        self._s, self._lub, self._piv, self._C, self._Z, self._S = shape, lub, piv, C, Z, S_lu
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        s = self._s
+        y, info = lapack.dgbtrs(self._lub, s.kl, s.ku, np.asarray(b, float), self._piv)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"banded KKT solve: LAPACK dgbtrs info {info}")
+        return y - self._Z @ sla.lu_solve(self._S, self._C @ y[s.R])
+
+
 class _Permuted:
     """``solve`` of K through the LU of ``K[order][:, order]``."""
 
@@ -169,6 +240,7 @@ class RegularisationSensitivity:
         self._dp = _Eval(derivs["_dp"])
         self._order = self._node_order()
         self._patterns: dict = {}
+        self._banded: _BandedPeriodic | None = None
         # the Tangent of the last solution analysed (its factorised KKT matrix): one at a time
         self.tangent: Tangent | None = None
 
@@ -190,9 +262,10 @@ class RegularisationSensitivity:
 
     def _node_order(self) -> np.ndarray | None:
         """Node by node (7 variables, then the node's 5 defects and 3 path rows): a banded matrix
-        with the periodic corner, which SuperLU factorises in this order faster than after its own
-        column ordering (measured 42 against 58 ms at 1550 nodes).  None for the simultaneous
-        NLP, whose design columns are dense: SuperLU's own ordering there."""
+        with the periodic corner (:class:`_BandedPeriodic`; SuperLU, its fallback, also factorises
+        it faster in this order than after its own column ordering: 42 against 58 ms at 1550
+        nodes).  None for the simultaneous NLP, whose design columns are dense: SuperLU's own
+        ordering there."""
         N = self.tr.N
         if self._hess.f.sparsity_out(0).size1() != 7 * N:
             return None
@@ -226,11 +299,18 @@ class RegularisationSensitivity:
         return self._matrix(x, p, lam_g, lam_x, ordered=False)
 
     def _kkt(self, x, p, lam_g, lam_x):
-        """The factorised :meth:`kkt_matrix` (an object with ``solve``), node by node where it can."""
+        """The factorised :meth:`kkt_matrix` (an object with ``solve``): node by node where it can,
+        by the banded LU with the periodic corner (:class:`_BandedPeriodic`), or SuperLU in node
+        order where that one declines."""
         if self._order is None:
             return spla.splu(self.kkt_matrix(x, p, lam_g, lam_x))
         K = self._matrix(x, p, lam_g, lam_x, ordered=True)
-        return _Permuted(spla.splu(K, permc_spec="NATURAL"), self._order)
+        if self._banded is None:
+            self._banded = _BandedPeriodic(K.indices, K.indptr, K.shape[0])
+        f = self._banded.factor(K)
+        if f is None:
+            f = spla.splu(K, permc_spec="NATURAL")
+        return _Permuted(f, self._order)
 
     def gradient(self, x, p, lam_g, lam_x, correction: bool = True):
         """``(lam_p, dR*/dp)`` at a solution, from one evaluation of the parameter derivatives.

@@ -107,8 +107,9 @@ def test_multiplier_gradient_matches_finite_differences(coarse):
 
 
 def test_node_ordered_kkt_solve_equals_superlu_on_the_matrix(coarse):
-    """The sensitivity's KKT solve (SuperLU of the node-interleaved matrix) against SuperLU of
-    the KKT matrix itself, for one right-hand side and a block of them."""
+    """The sensitivity's KKT solve (the banded LU of the node-interleaved matrix with the periodic
+    corner by Woodbury) against SuperLU of the KKT matrix itself, for one right-hand side and a
+    block of them."""
     import scipy.sparse.linalg as spla
 
     from ocp.sensitivity import RegularisationSensitivity
@@ -119,7 +120,11 @@ def test_node_ordered_kkt_solve_equals_superlu_on_the_matrix(coarse):
     args = (last.x, r.design, last.lam_g, last.lam_x)
     K = sens.kkt_matrix(*args)
     fast, ref = sens._kkt(*args), spla.splu(K)
-    assert type(fast).__name__ == "_Permuted"
+    assert type(fast).__name__ == "_Permuted" and type(fast._lu).__name__ == "_BandedFactor"
+    # the banded LU declines a singular matrix (then SuperLU is used, which says so itself)
+    Ko = sens._matrix(*args, ordered=True)
+    Ko.data[:] = 0.0
+    assert sens._banded.factor(Ko) is None
     rng = np.random.default_rng(2)
     for b in (rng.standard_normal(K.shape[0]), rng.standard_normal((K.shape[0], 4))):
         y, y0 = fast.solve(b), ref.solve(b)
