@@ -14,11 +14,17 @@ Prints per change the predictor's count of active-set changes, each start's iter
 and per track the totals over the small and the large changes.  Each timed solve follows the
 baseline solution's factorisation, as a warm re-solve after a solve does.
 
+Then, on synthetic-3100 at ds 2, warm re-solves (the product's default) after steps in random
+directions of 0.5, 1 and 2 % of the design ranges (8 each), against the median one-process cold
+solve: how the ratio of #3's target spreads beyond the 1-3 mm chord changes of bench_ocp.
+
     python benchmarks/bench_warm_tangent.py [--tracks synthetic-3100,Spielberg,Monza,Catalunya] [--ds 2.5]
+                                            [--random-only]
 """
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -75,11 +81,49 @@ def run_track(name: str, ds: float) -> dict:
     return tot
 
 
+def random_steps(n_each: int = 8, seed: int = 7):
+    import numpy as np
+
+    ocp = LapOCP(load_track("synthetic-3100"), ds=2.0, ipopt=IpoptSettings(race=False))
+    colds = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        ocp.solve()
+        colds.append(time.perf_counter() - t0)
+    cold = statistics.median(colds)
+    base = ocp._last
+    span = ocp.space.high - ocp.space.low
+    rng = np.random.default_rng(seed)
+    print(f"synthetic-3100 ds=2, one-process cold solve (without the build) median {cold:.2f} s; warm re-solves "
+          f"after random steps, {n_each} per size:", flush=True)
+    allw = []
+    for frac in (0.005, 0.01, 0.02):
+        walls, its = [], []
+        for _ in range(n_each):
+            d = rng.standard_normal(span.size)
+            th = np.clip(ocp.space.baseline + frac * d / np.linalg.norm(d) * span, ocp.space.low, ocp.space.high)
+            ocp._sensitivity().analyse(base.x, base.p, base.lam_g, base.lam_x)  # as after the base solve
+            t0 = time.perf_counter()
+            r = ocp.solve(th, warm=base)
+            walls.append(time.perf_counter() - t0)
+            its.append(r.iterations)
+        allw += walls
+        tw = statistics.median(walls)
+        print(f"  {frac:.1%} of the ranges: iterations {' '.join(map(str, its))}; wall median {tw:.2f} s = "
+              f"{100 * tw / cold:.1f} % of the cold solve (max {max(walls):.2f} s)", flush=True)
+    tw = statistics.median(allw)
+    print(f"  all {len(allw)}: wall median {tw:.2f} s = {100 * tw / cold:.1f} % of the cold solve (target <= 15 %)")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--tracks", default="synthetic-3100,Spielberg,Monza,Catalunya")
     ap.add_argument("--ds", type=float, default=2.5, help="grid step [m] (synthetic-3100 is solved at 2)")
+    ap.add_argument("--random-only", action="store_true", help="only the random steps on synthetic-3100")
     a = ap.parse_args(argv)
+    random_steps()
+    if a.random_only:
+        return
     grand = {}
     for name in a.tracks.split(","):
         if not name.startswith("synthetic") and not (SHARED / f"{name}.csv").exists():
