@@ -1,7 +1,7 @@
 """OpenBLAS thread counts: one BLAS thread while a lap is solved or a season track evaluated.
 
 Three OpenBLAS builds are loaded in a winglap process: CasADi's (MUMPS's dense
-kernels), numpy's and scipy's (the design gradient's SuperLU and small matrix
+kernels), numpy's and scipy's (the design gradient's banded LU or SuperLU and small matrix
 products).  Each starts a thread per core, and an idle OpenBLAS thread spins
 for a while after every call.
 
