@@ -108,8 +108,9 @@ class _BandedPeriodic:
     ``A`` the band, factorised by LAPACK's banded LU with partial pivoting (``gbtrf``), and
     ``E`` the unit columns of those rows; the Woodbury identity adds the corner with one
     m x m system (``Z = A^-1 E`` is m banded solves).  At 1550 nodes: 30 ms (the band 9 ms,
-    ``Z`` 16 ms, the check below 2 ms) against SuperLU's 44 ms in the same order.  :meth:`factor` returns None where ``gbtrf`` finds an exactly singular pivot or the
-    first solve's residual is not small: then the caller uses SuperLU.
+    ``Z`` 16 ms, the check below 2 ms) against SuperLU's 44 ms in the same order.
+    :meth:`factor` returns None where ``gbtrf`` finds an exactly singular pivot or the first
+    solve's residual is not small: then the caller uses SuperLU.
     """
 
     def __init__(self, indices: np.ndarray, indptr: np.ndarray, n: int):
@@ -190,7 +191,7 @@ class Tangent:
     ``K`` has eliminated into ``Sigma_x``, as ``dlam_x = Sigma_x dx`` (for a lower bound
     ``lam_x = -z`` with ``z (x - lb) = mu``; for an upper one ``lam_x = z`` with ``z (ub - x)
     = mu``).  The gradient factorises ``K`` anyway, so a prediction costs one solve with
-    it (~4 ms on synthetic-3100 at ds 2).
+    it (2-4 ms on synthetic-3100 at ds 2).
 
     The linear model does not know where the active set changes: a variable it moves past
     a bound is put on the bound (Ipopt pushes it inside) and a bound or inequality

@@ -253,6 +253,13 @@ class LapOCP:
         if not self.free_design:
             args["p"] = p
         if isinstance(warm, Warm):
+            sizes = (warm.x.size, warm.lam_x.size, warm.lam_g.size)
+            if sizes != (self.tr.nx, self.tr.nx, self.tr.lbg.size):
+                raise ValueError(
+                    f"warm start does not fit this OCP ({self.track.name}, {self.tr.N} nodes): it has "
+                    f"{sizes[0]} variables, {sizes[1]} bound and {sizes[2]} constraint multipliers, the "
+                    f"NLP {self.tr.nx}, {self.tr.nx} and {self.tr.lbg.size} (a solution of another track, "
+                    f"grid step or design mode?)")
             start, solver, mode = warm, self._warm(), "primal-dual"
             pred = self._predict(warm, p)
             if pred is not None and pred[1] <= self.ipopt.tangent_max_flips:

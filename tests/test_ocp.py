@@ -249,6 +249,10 @@ def test_warm_start_from_the_tangent_equals_a_cold_solve(s3100):
     off = LapOCP(s3100, ds=4.0, ipopt=IpoptSettings(race=False, warm_tangent=False))
     off.solve()
     assert off.solve(th, warm=True).warm_mode == "primal-dual"
+    # a solution of another grid is refused with a message, not started from
+    other = LapOCP(s3100, ds=8.0, ipopt=IpoptSettings(race=False))
+    with pytest.raises(ValueError, match="warm start does not fit this OCP"):
+        other.solve(th, warm=base)
     # a change that moves more of the active set than tangent_max_flips: the plain start
     ocp.ipopt.tangent_max_flips = -1
     far = ocp.solve(th, warm=base)
