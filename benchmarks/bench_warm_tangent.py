@@ -64,7 +64,7 @@ def run_track(name: str, ds: float) -> dict:
             for mode in MODES:
                 ocp.ipopt.warm_tangent = mode != "plain"
                 ocp.ipopt.tangent_max_flips = 10 ** 9 if mode == "tangent" else default_flips
-                ocp._sensitivity().analyse(base.x, base.p, base.lam_g, base.lam_x)  # as after the base solve
+                ocp._sensitivity().tangent_at(base.x, base.p, base.lam_g, base.lam_x)  # as after the base solve
                 t0 = time.perf_counter()
                 r = ocp.solve(th, warm=base)
                 wall = time.perf_counter() - t0
@@ -102,7 +102,7 @@ def random_steps(n_each: int = 8, seed: int = 7):
         for _ in range(n_each):
             d = rng.standard_normal(span.size)
             th = np.clip(ocp.space.baseline + frac * d / np.linalg.norm(d) * span, ocp.space.low, ocp.space.high)
-            ocp._sensitivity().analyse(base.x, base.p, base.lam_g, base.lam_x)  # as after the base solve
+            ocp._sensitivity().tangent_at(base.x, base.p, base.lam_g, base.lam_x)  # as after the base solve
             t0 = time.perf_counter()
             r = ocp.solve(th, warm=base)
             walls.append(time.perf_counter() - t0)

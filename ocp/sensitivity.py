@@ -99,6 +99,12 @@ class _KKTPattern:
         return sps.csc_matrix((vals[self.gather], self.indices, self.indptr), shape=self.shape)
 
 
+def _bound_sigma(tr, x: np.ndarray, lam_x: np.ndarray) -> np.ndarray:
+    """``Sigma_x = |lam_x| / distance to the bound`` (the bound the multiplier's sign names)."""
+    dist_x = np.where(lam_x < 0, x - tr.lbx, tr.ubx - x)
+    return np.abs(lam_x) / np.maximum(dist_x, 1e-300)
+
+
 class _BandedPeriodic:
     """LU of the node-ordered KKT matrix as a band plus the periodic lap's wrap-around.
 
@@ -129,6 +135,7 @@ class _BandedPeriodic:
         self.ri, self.ci = np.searchsorted(self.R, rc), np.searchsorted(self.R, cc)
         self.E = np.zeros((n, self.R.size))
         self.E[self.R, np.arange(self.R.size)] = 1.0
+        self._check_b = np.random.default_rng(0).standard_normal(n)  # the right-hand side of factor's check
 
     def factor(self, K: sps.csc_matrix, rtol: float = 1e-10):
         ab = np.zeros(self.ldab * self.n)
@@ -150,7 +157,7 @@ class _BandedPeriodic:
         f = _BandedFactor(self, lub, piv, C, Z, S_lu)
         # a check on one right-hand side: the band's pivoting is partial, the corner's correction
         # an m x m solve; a factorisation that does not reproduce K here is not used
-        b = np.random.default_rng(0).standard_normal(self.n)
+        b = self._check_b
         y = f.solve(b)
         if not np.all(np.isfinite(y)) or np.abs(K @ y - b).max() > rtol * np.abs(b).max() * max(1.0, np.abs(y).max()):
             return None
@@ -201,10 +208,10 @@ class Tangent:
     """
 
     def __init__(self, tr, lu, B: np.ndarray, x, p, lam_x, lam_g):
-        self.tr, self._lu, self._B = tr, lu, B
-        self.x, self.p, self.lam_x, self.lam_g = x, np.asarray(p, float).copy(), lam_x, lam_g
-        dist = np.where(lam_x < 0, x - tr.lbx, tr.ubx - x)
-        self._sig_x = np.where(tr.lbx == tr.ubx, 0.0, np.abs(lam_x) / np.maximum(dist, 1e-300))
+        self.tr, self.lu, self.B = tr, lu, B
+        # copies: the tangent is found again by value (:meth:`matches`)
+        self.x, self.p, self.lam_x, self.lam_g = (np.array(a, float) for a in (x, p, lam_x, lam_g))
+        self._sig_x = np.where(tr.lbx == tr.ubx, 0.0, _bound_sigma(tr, self.x, self.lam_x))
         self._ineq = tr.lbg != tr.ubg
 
     def matches(self, x, p, lam_x, lam_g) -> bool:
@@ -216,7 +223,7 @@ class Tangent:
         """``(x, lam_x, lam_g, sign changes)`` predicted at parameter ``p``; None if the linear
         solve is not finite (a singular KKT matrix)."""
         tr, nx = self.tr, self.x.size
-        dz = -self._lu.solve(self._B @ (np.asarray(p, float) - self.p))
+        dz = -self.lu.solve(self.B @ (np.asarray(p, float) - self.p))
         if not np.all(np.isfinite(dz)):
             return None
         dx, dl = dz[:nx], dz[nx:]
@@ -282,8 +289,7 @@ class RegularisationSensitivity:
         (H,) = self._hess(x, p, 1.0, lam_g)
         g, J = self._jac(x, p)
         tiny = 1e-300
-        dist_x = np.where(lam_x < 0, x - tr.lbx, tr.ubx - x)
-        sig_x = np.abs(lam_x) / np.maximum(dist_x, tiny)
+        sig_x = _bound_sigma(tr, x, lam_x)
         eq = tr.lbg == tr.ubg
         dist_g = np.where(lam_g < 0, g - tr.lbg, tr.ubg - g)
         inv_sig_g = np.where(eq, 0.0, np.maximum(dist_g, 0.0) / np.maximum(np.abs(lam_g), tiny))
@@ -329,20 +335,31 @@ class RegularisationSensitivity:
             return lam_p, np.zeros_like(lam_p)
         return lam_p, self.analyse(x, p, lam_g, lam_x, B=np.vstack([Lxp, gp]))[0]
 
+    def tangent_at(self, x, p, lam_g, lam_x, B: np.ndarray | None = None) -> Tangent:
+        """The :class:`Tangent` (the factorised KKT matrix and ``B``) at a point: the kept one if
+        it is that point's (by value), else a new factorisation, kept in its place (one at a
+        time).  ``B`` if the caller has evaluated it already."""
+        tan = self.tangent
+        if tan is None or not tan.matches(x, p, lam_x, lam_g):
+            self.tangent = None  # the previous one's memory is free before the new factorisation
+            lu = self._kkt(x, p, lam_g, lam_x)
+            if B is None:
+                B = np.vstack(self._mixed(x, p, lam_g))
+            self.tangent = tan = Tangent(self.tr, lu, B, x, p, lam_x, lam_g)
+        return tan
+
     def analyse(self, x, p, lam_g, lam_x, hessian: bool = False, B: np.ndarray | None = None):
         """``(dR*/dp, d2J*/dp2 or None)`` from one factorisation of the KKT matrix.
 
         ``d2J*/dp2 = L_pp - B' K^-1 B`` with ``B = [L_xp; g_p]`` is the reduced
         Hessian of the optimal objective (the lap-time Hessian up to the small
         regularisation's second-order share), for Newton steps on the design.
-        ``B`` if the caller has evaluated it already.  Keeps the factorisation as
-        :attr:`tangent` (the warm starts' predictor).
+        ``B`` if the caller has evaluated it already.  The factorisation is
+        :meth:`tangent_at`'s: a second call at the same point (the design Hessian after the
+        gradient) reuses it.
         """
-        self.tangent = None  # the previous one's memory is free before the new factorisation
-        lu = self._kkt(x, p, lam_g, lam_x)
-        if B is None:
-            B = np.vstack(self._mixed(x, p, lam_g))
-        self.tangent = Tangent(self.tr, lu, B, x, p, lam_x, lam_g)
+        tan = self.tangent_at(x, p, lam_g, lam_x, B)
+        lu, B = tan.lu, tan.B
         y = lu.solve(np.concatenate([self.grad_R(x), np.zeros(B.shape[0] - x.size)]))
         dR = -(y @ B)
         if not hessian:

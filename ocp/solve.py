@@ -434,12 +434,7 @@ class LapOCP:
         not depend on which process solved what before."""
         if not self.ipopt.warm_tangent or self.free_design or not self.hand_derivatives or warm.p is None:
             return None
-        sens = self._sensitivity()
-        tan = sens.tangent
-        if tan is None or not tan.matches(warm.x, warm.p, warm.lam_x, warm.lam_g):
-            sens.analyse(warm.x, warm.p, warm.lam_g, warm.lam_x)
-            tan = sens.tangent
-        pred = tan.predict(p)
+        pred = self._sensitivity().tangent_at(warm.x, warm.p, warm.lam_g, warm.lam_x).predict(p)
         if pred is None:
             return None
         x, lam_x, lam_g, flips = pred
