@@ -61,7 +61,7 @@ import casadi as ca
 import numpy as np
 
 from .design import REAR_WING, DesignSpace
-from .models import WING_OUTPUTS, AeroModel, WingOutputModel  # noqa: F401 (re-exported)
+from .base import AeroModel
 from .surrogate import WingAero
 
 OUTPUT_NAMES = ("CLA", "CDA", "x_CoP")

@@ -76,7 +76,7 @@ import casadi as ca
 import numpy as np
 
 from . import xp
-from .models import AeroModel
+from .base import AeroModel
 from .surrogate import CD0, K_G, K_T, WingAero
 
 FOUR_PI = 4.0 * math.pi

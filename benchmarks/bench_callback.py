@@ -40,11 +40,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from aero import REAR_WING, ExternalAeroModel, get_model  # noqa: E402
-from ocp.optimise import lap_optimal_newton, lap_optimal_outer  # noqa: E402
-from ocp.solve import IpoptSettings, LapOCP  # noqa: E402
-from ocp.surrogate_tr import lap_optimal_trust_region, lap_sensitivity  # noqa: E402
-from tracks import load_track  # noqa: E402
+from winglap.aero import REAR_WING, ExternalAeroModel, get_model  # noqa: E402
+from winglap.studies.optimise import lap_optimal_newton, lap_optimal_outer  # noqa: E402
+from winglap.ocp.solver.lap import IpoptSettings, LapOCP  # noqa: E402
+from winglap.studies.external_trust_region import lap_optimal_trust_region, lap_sensitivity  # noqa: E402
+from winglap.tracks import load_track  # noqa: E402
 
 SP = REAR_WING
 SYM = get_model("seed-incar")

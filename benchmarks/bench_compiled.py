@@ -30,10 +30,10 @@ import casadi as ca
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ocp.compiled import build_library, compiled_ocp  # noqa: E402
-from ocp.export_c import nlp_cfunctions  # noqa: E402
-from ocp.solve import LapOCP  # noqa: E402
-from tracks import load_track  # noqa: E402
+from winglap.ocp.solver.compiled import build_library, compiled_ocp  # noqa: E402
+from winglap.ocp.export_c.codegen import nlp_cfunctions  # noqa: E402
+from winglap.ocp.solver.lap import LapOCP  # noqa: E402
+from winglap.tracks import load_track  # noqa: E402
 
 
 def code_split(c_file: Path) -> tuple[int, int]:

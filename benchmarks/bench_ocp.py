@@ -20,9 +20,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ocp.race import race_possible  # noqa: E402
-from ocp.solve import IpoptSettings, LapOCP  # noqa: E402
-from tracks import load_track  # noqa: E402
+from winglap.ocp.solver.race import race_possible  # noqa: E402
+from winglap.ocp.solver.lap import IpoptSettings, LapOCP  # noqa: E402
+from winglap.tracks import load_track  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "tracks"
 
@@ -101,7 +101,7 @@ def main(argv=None):
 
     warm_line(ocp2, a.repeat, w_race, w_one)
     if a.compiled:
-        from ocp.compiled import compiled_ocp
+        from winglap.ocp.solver.compiled import compiled_ocp
         compiled_ocp(s3100, ds=2.0)  # builds the library or finds it in the cache: not timed
         cw_race, _, _ = median_cold(s3100, 2.0, a.repeat, make=compiled_ocp)
         cw_one, _, cocp = median_cold(s3100, 2.0, a.repeat, race=False, make=compiled_ocp)

@@ -36,9 +36,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from aero import REAR_WING  # noqa: E402
-from ocp.solve import OK_STATUSES, IpoptSettings, LapOCP, SolveError  # noqa: E402
-from tracks import load_track  # noqa: E402
+from winglap.aero import REAR_WING  # noqa: E402
+from winglap.ocp.solver.lap import OK_STATUSES, IpoptSettings, LapOCP, SolveError  # noqa: E402
+from winglap.tracks import load_track  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "tracks"
 

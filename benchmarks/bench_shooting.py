@@ -38,7 +38,7 @@ def first_call(track: str, what: str) -> dict:
     """Run in a fresh process: construct, then the first call of ``what`` ('lap' or 'grad')."""
     import jax.numpy as jnp
 
-    from ocp.shooting import ShootingLap
+    from winglap.ocp.shooting.simulator import ShootingLap
 
     (sim, w0, c0) = _timed(ShootingLap, track)
     th = jnp.asarray(sim.space.baseline)
@@ -69,7 +69,7 @@ def main(argv=None) -> dict:
     import jax
     import jax.numpy as jnp
 
-    from ocp.shooting import ShootingLap
+    from winglap.ocp.shooting.simulator import ShootingLap
 
     res: dict = {"track": a.track, "jax": jax.__version__, "cpus": os.cpu_count(),
                  "load_avg_1min_start": os.getloadavg()[0]}

@@ -27,8 +27,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import casadi as ca  # noqa: E402
 import numpy as np  # noqa: E402
 
-from aero import REAR_WING  # noqa: E402
-from aero.vlm import VLMModel  # noqa: E402
+from winglap.aero import REAR_WING  # noqa: E402
+from winglap.aero.vlm import VLMModel  # noqa: E402
 
 
 def median_ms(fn, *args, repeat: int = 500) -> float:
@@ -82,8 +82,8 @@ def main(argv: list[str] | None = None) -> dict:
 _ONE = """
 import json, sys, time
 sys.path.insert(0, {root!r})
-from ocp.solve import LapOCP
-from tracks import load_track
+from winglap.ocp.solver.lap import LapOCP
+from winglap.tracks import load_track
 track = load_track("synthetic-3100")
 t0 = time.perf_counter()
 ocp = LapOCP(track, ds=2.0, model={name!r}, aero_route={route!r})

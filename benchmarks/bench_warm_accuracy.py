@@ -19,8 +19,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ocp.solve import IpoptSettings, LapOCP  # noqa: E402
-from tracks import load_track  # noqa: E402
+from winglap.ocp.solver.lap import IpoptSettings, LapOCP  # noqa: E402
+from winglap.tracks import load_track  # noqa: E402
 
 CHANGES = [("chord", 0.001), ("chord", 0.002), ("chord", 0.003), ("chord", 0.005), ("flap1_deg", 0.5),
            ("gurney_mm", 1.0), ("span", 0.01), ("wing_AoA_deg", 0.3)]

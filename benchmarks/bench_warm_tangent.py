@@ -32,8 +32,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from ocp.solve import IpoptSettings, LapOCP  # noqa: E402
-from tracks import load_track  # noqa: E402
+from winglap.ocp.solver.lap import IpoptSettings, LapOCP  # noqa: E402
+from winglap.tracks import load_track  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "tracks"
 SMALL = [("chord", 0.001), ("chord", 0.002), ("chord", 0.003), ("chord", 0.005), ("chord", -0.002),

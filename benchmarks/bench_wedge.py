@@ -32,10 +32,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from aero import REAR_WING  # noqa: E402
-from ocp.optimise import lap_optimal_newton, lap_optimal_outer, lap_optimal_simultaneous  # noqa: E402
-from ocp.solve import LapOCP  # noqa: E402
-from tracks import load_track  # noqa: E402
+from winglap.aero import REAR_WING  # noqa: E402
+from winglap.studies.optimise import lap_optimal_newton, lap_optimal_outer, lap_optimal_simultaneous  # noqa: E402
+from winglap.ocp.solver.lap import LapOCP  # noqa: E402
+from winglap.tracks import load_track  # noqa: E402
 
 
 def load() -> str:

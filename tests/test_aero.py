@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from aero import REAR_WING, DesignError, DesignVariable, compose, get_model
+from winglap.aero import REAR_WING, DesignError, DesignVariable, compose, get_model
 
 jax.config.update("jax_enable_x64", True)
 SP = REAR_WING
@@ -154,7 +154,7 @@ def test_ld_max_from_baseline_reproduces_21_26(backend):
 
 def test_incar_scaling_leaves_ld_max_design_unchanged():
     """seed-incar L/D is seed L/D times the constant k_L/k_D, so both share the L/D-max design."""
-    from aero.surrogate import K_D_INCAR, K_L_INCAR
+    from winglap.aero.surrogate import K_D_INCAR, K_L_INCAR
 
     a, b = get_model("seed"), get_model("seed-incar")
     for th in _designs(5):

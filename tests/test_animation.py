@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from aero import REAR_WING
-from ocp.wedge_results import check_schema
-from studies.animation import (
+from winglap.aero import REAR_WING
+from winglap.studies.wedge.results import check_schema
+from winglap.studies.wedge.animation import (
     _SpriteFont, ease, frame_states, keyframes, planform_outlines, render_animation, tip_tau, wing_section,
 )
 

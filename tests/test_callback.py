@@ -12,11 +12,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from aero import REAR_WING, DesignError, ExternalAeroError, ExternalAeroModel, WingCallback, get_model
-from ocp.optimise import lap_optimal_outer, ld_max
-from ocp.solve import IpoptSettings, LapOCP
-from ocp.surrogate_tr import fit_curvatures, lap_optimal_trust_region, lap_sensitivity
-from tracks import load_track
+from winglap.aero import REAR_WING, DesignError, ExternalAeroError, ExternalAeroModel, WingCallback, get_model
+from winglap.studies.optimise import lap_optimal_outer, ld_max
+from winglap.ocp.solver.lap import IpoptSettings, LapOCP
+from winglap.studies.external_trust_region import fit_curvatures, lap_optimal_trust_region, lap_sensitivity
+from winglap.tracks import load_track
 
 SP = REAR_WING
 SYM = get_model("seed-incar")
@@ -152,7 +152,7 @@ def test_output_hessian_is_the_design_hessian_in_the_wing_values(symbolic, user)
 def test_what_needs_the_wings_second_derivatives_or_symbols_is_refused(s3100):
     with pytest.raises(ValueError, match="simultaneous"):
         LapOCP(s3100, ds=20.0, model=ExternalAeroModel(seed_numpy), free_design=True)
-    from ocp.compiled import compiled_ocp
+    from winglap.ocp.solver.compiled import compiled_ocp
 
     with pytest.raises(ValueError, match="compiled solve: aero model 'ext' is an external solver"):
         compiled_ocp(s3100, ds=25.0, model=ExternalAeroModel(seed_numpy, name="ext"))
@@ -244,7 +244,7 @@ def test_ld_max_through_the_callback(jac):
 # -- by name: external:module:function ----------------------------------------------------
 def test_external_spec_by_name_and_on_the_command_line(tmp_path, monkeypatch, capsys):
     (tmp_path / "my_wing_solver.py").write_text(textwrap.dedent("""
-        from aero import get_model
+        from winglap.aero import get_model
         _m = get_model("seed")
         def wing(theta):
             return _m.evaluate(theta)
@@ -254,7 +254,7 @@ def test_external_spec_by_name_and_on_the_command_line(tmp_path, monkeypatch, ca
     m = get_model("external:my_wing_solver:wing")
     assert isinstance(m, ExternalAeroModel) and m.jacobian_mode == "fd"
     assert get_model("external:my_wing_solver:wing") is m
-    from ocp.cli import main
+    from winglap.cli import main
 
     assert main(["aero", "--model", "external:my_wing_solver:wing", "--json"]) == 0
     d = json.loads(capsys.readouterr().out)

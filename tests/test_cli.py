@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from ocp.cli import main
+from winglap.cli import main
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "tracks"
 
@@ -73,7 +73,7 @@ def test_track_show_downloads_a_named_circuit(tmp_path, monkeypatch, capsys):
 
 def test_solve_json_contract(tmp_path):
     """The installed console script, end to end, on a coarse grid."""
-    cmd = [sys.executable, "-m", "ocp.cli", "solve", "--track", "synthetic-3100", "--ds", "5", "--json",
+    cmd = [sys.executable, "-m", "winglap", "solve", "--track", "synthetic-3100", "--ds", "5", "--json",
            "--out", str(tmp_path)]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr

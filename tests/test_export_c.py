@@ -11,14 +11,14 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from aero import get_model
-from ocp import vehicle
-from ocp.compiled import CompiledLapOCP, build_library, compiled_ocp, default_cache_dir, problem_facts, problem_key
-from ocp.export_c import CompilerError, aero_cfunctions, export_c
-from ocp.params import default_car
-from ocp.solve import LapOCP
-from ocp.transcription import node_function
-from tracks import load_track
+from winglap.aero import get_model
+from winglap.ocp.car import vehicle
+from winglap.ocp.solver.compiled import CompiledLapOCP, build_library, compiled_ocp, default_cache_dir, problem_facts, problem_key
+from winglap.ocp.export_c.codegen import CompilerError, aero_cfunctions, export_c
+from winglap.ocp.car.params import default_car
+from winglap.ocp.solver.lap import LapOCP
+from winglap.ocp.nlp.transcription import node_function
+from winglap.tracks import load_track
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "c"

@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aero import REAR_WING
-from aero.geometry import Mesh, WingGeometry, mesh_check, read_stl, section_2d, wing_meshes, write_stl
-from aero.vlm import H_CLEARANCE
+from winglap.aero import REAR_WING
+from winglap.aero.geometry import Mesh, WingGeometry, mesh_check, read_stl, section_2d, wing_meshes, write_stl
+from winglap.aero.vlm import H_CLEARANCE
 
 SP = REAR_WING
 DESIGNS = {"baseline": SP.baseline, "low": SP.low, "high": SP.high}

@@ -6,12 +6,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from aero import REAR_WING, DesignError, SeedModel
-from aero.surrogate import K_D_INCAR, K_L_INCAR
-from ocp.derivatives import nlp_derivative_functions
-from ocp.results import LapResult
-from ocp.solve import IpoptSettings, LapOCP, SolveError, Warm
-from tracks import Track, load_track
+from winglap.aero import REAR_WING, DesignError, SeedModel
+from winglap.aero.surrogate import K_D_INCAR, K_L_INCAR
+from winglap.ocp.nlp.derivatives import nlp_derivative_functions
+from winglap.ocp.solver.results import LapResult
+from winglap.ocp.solver.lap import IpoptSettings, LapOCP, SolveError, Warm
+from winglap.tracks import Track, load_track
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "tracks"
 
@@ -112,7 +112,7 @@ def test_node_ordered_kkt_solve_equals_superlu_on_the_matrix(coarse):
     block of them."""
     import scipy.sparse.linalg as spla
 
-    from ocp.sensitivity import RegularisationSensitivity
+    from winglap.ocp.sensitivity.gradient import RegularisationSensitivity
 
     ocp, r = coarse
     last = ocp._last
@@ -298,10 +298,10 @@ def test_failed_solve_raises_with_status_and_place(s3100):
 
 
 def test_point_mass_variant_reproduces_the_quasi_steady_lap(s3100):
-    from aero import get_model
-    from ocp.params import default_car
-    from ocp.pointmass import solve_point_mass
-    from ocp.qss import qss_lap
+    from winglap.aero import get_model
+    from winglap.ocp.car.params import default_car
+    from winglap.ocp.car.pointmass import solve_point_mass
+    from winglap.ocp.car.qss import qss_lap
 
     r = solve_point_mass(s3100, ds=4.0)
     a = get_model("seed-incar").car(REAR_WING.baseline)
@@ -350,9 +350,9 @@ def test_a_wandering_warm_start_falls_back_to_a_cold_solve(s3100):
 
 def test_qss_profile_respects_the_braking_limit_everywhere(s3100):
     """Both sweeps start at the slowest corner: no node brakes harder than the car can."""
-    from aero import get_model
-    from ocp.params import default_car
-    from ocp.qss import long_force_limits, qss_lap, resistance
+    from winglap.aero import get_model
+    from winglap.ocp.car.params import default_car
+    from winglap.ocp.car.qss import long_force_limits, qss_lap, resistance
 
     car = default_car()
     a = get_model("seed-incar").car(REAR_WING.baseline)
@@ -377,8 +377,8 @@ def test_qss_scalar_sweep_step_equals_the_vectorised_limits_bit_for_bit():
     last bit, at random speeds, curvatures, margins and aero (slow corners, the power limit, the
     traction cap, grip exhausted); on whole arrays it agrees to round-off (numpy squares arrays by
     multiplication, scalars by pow)."""
-    from ocp.params import default_car
-    from ocp.qss import _scalar_accel, long_force_limits, resistance
+    from winglap.ocp.car.params import default_car
+    from winglap.ocp.car.qss import _scalar_accel, long_force_limits, resistance
 
     car = default_car()
     rng = np.random.default_rng(7)
@@ -423,9 +423,9 @@ def test_parameter_derivatives_equal_casadi_ad(coarse):
 
 def test_free_design_derivatives_equal_casadi_ad(s3100):
     """Hand-built derivatives of the simultaneous NLP (design as variables) against CasADi AD."""
-    from ocp.params import default_car
-    from ocp.transcription import transcribe
-    from aero import get_model
+    from winglap.ocp.car.params import default_car
+    from winglap.ocp.nlp.transcription import transcribe
+    from winglap.aero import get_model
 
     tr = transcribe(s3100, 20.0, default_car(), get_model("seed-incar"), free_design=True)
     d = nlp_derivative_functions(tr, default_car())

@@ -2,7 +2,7 @@
 import pytest
 from scipy.optimize import brentq
 
-from ocp.params import ParameterError, default_car, load_car
+from winglap.ocp.car.params import ParameterError, default_car, load_car
 
 
 def test_roundtrip(tmp_path):

@@ -5,10 +5,10 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from aero import REAR_WING
-from ocp.plots import gradient_per_range, plot_all, plot_speed
-from ocp.solve import LapOCP
-from tracks import load_track
+from winglap.aero import REAR_WING
+from winglap.studies.lap_plots import gradient_per_range, plot_all, plot_speed
+from winglap.ocp.solver.lap import LapOCP
+from winglap.tracks import load_track
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 # (width, height) [px]: figure size [in] x 120 dpi

@@ -9,8 +9,8 @@ from pathlib import Path
 import casadi as ca
 import pytest
 
-from ocp import race
-from ocp.solve import OK_STATUSES
+from winglap.ocp.solver import race
+from winglap.ocp.solver.lap import OK_STATUSES
 
 # the fake solvers' workers only sleep and send: a fork of this process (which may have imported
 # JAX, and JAX warns about any fork) is safe for them
@@ -123,8 +123,8 @@ def test_race_possible_respects_settings_and_environment(monkeypatch):
 RACED = """
 import json, sys
 sys.path.insert(0, {root!r})
-from ocp.solve import IpoptSettings, LapOCP
-from tracks import load_track
+from winglap.ocp.solver.lap import IpoptSettings, LapOCP
+from winglap.tracks import load_track
 track = load_track("synthetic-3100")
 seq = LapOCP(track, ds=8.0, ipopt=IpoptSettings(race=False)).solve()
 ocp = LapOCP(track, ds=8.0)  # the default: raced on two cores

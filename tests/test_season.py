@@ -8,12 +8,12 @@ import json
 import numpy as np
 import pytest
 
-from aero import REAR_WING
-from ocp.optimise import lap_optimal_newton
-from ocp.season import (Season, SeasonError, TrackEvaluator, TrackJob, assign_tracks, blas_threads,
+from winglap.aero import REAR_WING
+from winglap.studies.optimise import lap_optimal_newton
+from winglap.studies.season.engine import (Season, SeasonError, TrackEvaluator, TrackJob, assign_tracks, blas_threads,
                         parse_tracks, parse_weights, season_optimum, trust_region_newton)
-from ocp.solve import LapOCP
-from tracks import load_track
+from winglap.ocp.solver.lap import LapOCP
+from winglap.tracks import load_track
 
 TRACKS = ["synthetic-3100", "synthetic-power"]
 WEIGHTS = [2.0, 1.0]
@@ -80,7 +80,7 @@ def test_tracks_are_parsed_and_a_bad_name_is_named():
 
 
 def test_study_cli_reports_bad_input_on_one_line(capsys):
-    from studies.season import main
+    from winglap.studies.season.study import main
 
     assert main(["--tracks", "synthetic-3100,synthetic-power", "--weights", "1,-2", "--out", "unused"]) == 1
     err = capsys.readouterr().err.strip()
@@ -189,7 +189,7 @@ def test_serial_and_dask_local_cluster_give_the_same_answer(serial):
 
 def test_unreachable_scheduler_is_a_clear_error():
     pytest.importorskip("distributed")
-    from ocp.season import DaskBackend
+    from winglap.studies.season.engine import DaskBackend
 
     with pytest.raises(SeasonError, match="cannot connect to the dask scheduler"):
         DaskBackend([], "tcp://127.0.0.1:9", timeout=1.0)
@@ -198,7 +198,7 @@ def test_unreachable_scheduler_is_a_clear_error():
 # -- the study -----------------------------------------------------------------------
 @pytest.mark.slow
 def test_study_summary_and_files(tmp_path):
-    from studies.season import run_season, table
+    from winglap.studies.season.study import run_season, table
 
     s = run_season("synthetic-3100,synthetic-power", "2,1", tmp_path, ds=10.0, max_evals=4, single_max_solves=4,
                    serial=True, progress=False)
@@ -218,8 +218,8 @@ def test_cli_wiring_runs_a_one_evaluation_season(tmp_path):
     studies.season.add_arguments), on one serial evaluation; JSON-serialisable summary."""
     import argparse
 
-    from ocp.cli import _json_default
-    from studies.season import add_arguments, run_from_args, table
+    from winglap.cli import _json_default
+    from winglap.studies.season.study import add_arguments, run_from_args, table
 
     ap = add_arguments(argparse.ArgumentParser())
     args = ap.parse_args(["--tracks", "synthetic-3100,synthetic-power", "--weights", "3,1", "--ds", "12",

@@ -9,14 +9,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from aero import get_model
-from ocp import qss, vehicle
-from ocp.params import default_car
-from ocp.shooting import RPM_LIMIT, ShootingLap, engine_force, reference_line, shoot_summary
-from ocp.shooting_bridge import external_wing, make_lap_time_ocp, numpy_wing
-from ocp.shooting_replay import LIGHT_FEEDBACK, replay_ocp
-from ocp.shooting_target import cornering_speed, target_speed
-from tracks import bundled_names, load_track
+from winglap.aero import get_model
+from winglap.ocp.car import qss, vehicle
+from winglap.ocp.car.params import default_car
+from winglap.ocp.shooting.simulator import RPM_LIMIT, ShootingLap, engine_force, reference_line, shoot_summary
+from winglap.ocp.shooting.bridge import external_wing, make_lap_time_ocp, numpy_wing
+from winglap.ocp.shooting.replay import LIGHT_FEEDBACK, replay_ocp
+from winglap.ocp.shooting.driver import cornering_speed, target_speed
+from winglap.tracks import bundled_names, load_track
 
 jax.config.update("jax_enable_x64", True)
 
@@ -168,8 +168,8 @@ def test_pure_function_is_differentiable(sim3100):
 def _proxy_lap_time(wing, theta, kappa, ds, car):
     """A cheap JAX lap-time functional of the wing: corners at the cornering limit, straights at
     the drag-limited top speed (enough to exercise CLA, CDA and the balance)."""
-    from aero import compose
-    from aero.surrogate import WingAero
+    from winglap.aero import compose
+    from winglap.aero.surrogate import WingAero
 
     w = wing(theta)
     a = compose(WingAero(w[0], w[1], w[2]))
@@ -231,7 +231,7 @@ def test_external_wing_bridge_with_user_vjp():
 
 # --------------------------------------------------------------------------- the OCP as a JAX function
 def test_lap_time_ocp_vjp_is_the_multiplier_gradient(ocp4):
-    from ocp.solve import LapOCP
+    from winglap.ocp.solver.lap import LapOCP
 
     f, T, g = ocp4
     ref = LapOCP(load_track("synthetic-3100"), ds=4.0).solve(BASE)

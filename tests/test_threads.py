@@ -3,11 +3,11 @@ solver's MUMPS settings."""
 import numpy as np
 import pytest
 
-from ocp import race
-from ocp.blas import blas_threads, openblas_handles
-from ocp.derivatives import nlp_derivative_builder
-from ocp.solve import WARM_MUMPS, IpoptSettings, LapOCP
-from tracks import load_track
+from winglap.ocp.solver import race
+from winglap.ocp.solver.blas import blas_threads, openblas_handles
+from winglap.ocp.nlp.derivatives import nlp_derivative_builder
+from winglap.ocp.solver.lap import WARM_MUMPS, IpoptSettings, LapOCP
+from winglap.tracks import load_track
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
-from tracks import (
+from winglap.tracks import (
     Arc,
     Clothoid,
     Straight,
@@ -21,8 +21,8 @@ from tracks import (
     corner,
     load_track,
 )
-from tracks.csv_import import find_crossings
-from tracks.track import integrate_curvature
+from winglap.tracks.csv_import import find_crossings
+from winglap.tracks.track import integrate_curvature
 
 TOL_M = 0.01
 TOL_DEG = 0.01

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from tracks import TrackError, fetch_tumftm, load_track, tumftm_names
-from tracks.tumftm import DEFAULT_URL, cache_dir, tumftm_url
+from winglap.tracks import TrackError, fetch_tumftm, load_track, tumftm_names
+from winglap.tracks.tumftm import DEFAULT_URL, cache_dir, tumftm_url
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "tracks"
 pytestmark = pytest.mark.skipif(not (SHARED / "Monza.csv").is_file(), reason=f"reference circuits not found in {SHARED}")
@@ -80,7 +80,7 @@ def test_download_then_cache(env: Path, monkeypatch: pytest.MonkeyPatch):
 
 
 def import_length(path: Path) -> float:
-    from tracks import import_csv
+    from winglap.tracks import import_csv
 
     return import_csv(path).length
 

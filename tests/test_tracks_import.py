@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from tracks import MAX_DKAPPA_DS, Track, TrackError, import_csv, load_track
-from tracks.csv_import import DEFAULT_SMOOTHING_M
+from winglap.tracks import MAX_DKAPPA_DS, Track, TrackError, import_csv, load_track
+from winglap.tracks.csv_import import DEFAULT_SMOOTHING_M
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "tracks"
 SHARED_CSV = sorted(SHARED.glob("*.csv")) if SHARED.is_dir() else []

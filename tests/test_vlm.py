@@ -10,8 +10,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from aero import REAR_WING, get_model
-from aero.vlm import (
+from winglap.aero import REAR_WING, get_model
+from winglap.aero.vlm import (
     DEFAULT_PANELLING,
     H_CLEARANCE,
     Element,
@@ -56,7 +56,7 @@ def _biot_savart_quadrature(P, A, B, n=20001):
 
 def test_horseshoe_kernel_matches_biot_savart_quadrature():
     """One horseshoe with a long (100-chord) wake against brute-force Biot-Savart."""
-    from aero.vlm import _diffs, _normalwash, _REAL, _Sources
+    from winglap.aero.vlm import _diffs, _normalwash, _REAL, _Sources
 
     ops = _Ops("numpy")
     A, B = np.array([0.1, 0.2, 0.05]), np.array([0.3, 0.7, -0.02])
@@ -126,7 +126,7 @@ def test_lifting_line_rectangular_wing_AR20():
 
 def test_section_model_thin_airfoil_and_convergence():
     """2-D section: cambered plate vs thin-airfoil theory; the 3-element section converges."""
-    from aero.vlm import _section_system
+    from winglap.aero.vlm import _section_system
 
     ops = _Ops("numpy")
     m = 0.05
@@ -308,8 +308,8 @@ def test_vlm_lap_on_both_aero_routes(model):
     """``--aero vlm`` solves a fixed design on the parameter route (the wing values as NLP
     parameters); the symbolic route (the lattice's expressions in the NLP) gives the same lap,
     gradient and design Hessian."""
-    from ocp.solve import LapOCP
-    from tracks import load_track
+    from winglap.ocp.solver.lap import LapOCP
+    from winglap.tracks import load_track
 
     trk = load_track("synthetic-3100")
     th = SP.from_mapping({"wing_AoA_deg": 6.0, "flap2_deg": 16.0})

@@ -4,10 +4,10 @@ import json
 import numpy as np
 import pytest
 
-from aero import REAR_WING, get_model
-from ocp.optimise import ld_max
-from ocp.wedge_results import ResultsFileError, check_schema, load_wedge
-from studies.wedge import run_wedge, table
+from winglap.aero import REAR_WING, get_model
+from winglap.studies.optimise import ld_max
+from winglap.studies.wedge.results import ResultsFileError, check_schema, load_wedge
+from winglap.studies.wedge.study import run_wedge, table
 
 
 @pytest.fixture(scope="module")
@@ -82,9 +82,9 @@ def test_outer_loop_and_simultaneous_nlp_agree():
     (nearly) the same problem. Criterion for a variable to count: moving it alone by 5 % of its
     range from the optimum changes the lap time by more than 1 ms (estimated from the multiplier
     gradient and the reduced Hessian at the outer optimum)."""
-    from ocp.optimise import lap_optimal_newton, lap_optimal_simultaneous
-    from ocp.solve import LapOCP
-    from tracks import load_track
+    from winglap.studies.optimise import lap_optimal_newton, lap_optimal_simultaneous
+    from winglap.ocp.solver.lap import LapOCP
+    from winglap.tracks import load_track
 
     tr = load_track("synthetic-3100")
     ocp = LapOCP(tr, ds=8.0, reg=(1e-4, 0.0))
@@ -133,7 +133,7 @@ def test_box_newton_step_stays_in_the_box_and_never_predicts_an_increase():
     """The step of the design Newton loops (wedge, season, external trust region): for random
     indefinite Hessians, gradients and points on and inside the box, z + p stays in [0, 1]^n and
     the quadratic model decreases whenever the projected gradient is not zero."""
-    from ocp.optimise import _box_newton_step, projected_gradient
+    from winglap.studies.optimise import _box_newton_step, projected_gradient
 
     rng = np.random.default_rng(5)
     worst = np.inf
@@ -157,7 +157,7 @@ def test_box_newton_step_stays_in_the_box_and_never_predicts_an_increase():
 
 
 def test_the_wedge_refuses_an_external_solver_before_any_solve(tmp_path):
-    from aero import ExternalAeroModel
+    from winglap.aero import ExternalAeroModel
 
     calls = []
 

@@ -1,0 +1,70 @@
+"""The aero models selectable by name (``--aero NAME``): the registry and the seed models."""
+from __future__ import annotations
+
+import importlib
+from typing import Callable
+
+from .base import AeroModel
+from .surrogate import K_D_INCAR, K_L_INCAR, WingAero, seed_wing
+
+DEFAULT_LAP_MODEL = "seed-incar"
+
+
+class SeedModel(AeroModel):
+    """SPEC section 3 surrogate, optionally scaled to in-car magnitudes."""
+
+    symbolic = True
+
+    def __init__(self, name: str, k_L: float = 1.0, k_D: float = 1.0, description: str = ""):
+        self.name = name
+        self.k_L = k_L
+        self.k_D = k_D
+        self.description = description
+
+    def wing(self, theta) -> WingAero:
+        return seed_wing(self.space.unpack(theta), self.k_L, self.k_D)
+
+
+_REGISTRY: dict[str, Callable[[], AeroModel]] = {
+    "seed": lambda: SeedModel("seed", description="SPEC section 3 surrogate, verbatim"),
+    "seed-incar": lambda: SeedModel(
+        "seed-incar", K_L_INCAR, K_D_INCAR,
+        description="SPEC section 3 surrogate scaled so the baseline wing carries CLA 1.45, CDA 0.49",
+    ),
+    # multi-element vortex lattice with ground effect (aero/vlm.py), imported on first use
+    "vlm": lambda: importlib.import_module(".vlm", __package__).VLMModel(),
+}
+_INSTANCES: dict[str, AeroModel] = {}
+
+
+def register_model(name: str, factory: Callable[[], AeroModel]) -> None:
+    """Make a model selectable by name everywhere (``--aero NAME``)."""
+    _REGISTRY[name] = factory
+    _INSTANCES.pop(name, None)
+
+
+def model_names() -> list[str]:
+    return list(_REGISTRY)
+
+
+def get_model(name: str | AeroModel = DEFAULT_LAP_MODEL) -> AeroModel:
+    """A model instance by name (or the instance itself).
+
+    ``external:module:function[:jacobian_function]`` wraps a Python function
+    as an :class:`aero.callback.ExternalAeroModel` (finite-difference Jacobian
+    unless a Jacobian function is named).
+    """
+    if isinstance(name, AeroModel):
+        return name
+    if isinstance(name, str) and name.startswith("external:"):
+        if name not in _INSTANCES:
+            from .callback import model_from_spec
+
+            _INSTANCES[name] = model_from_spec(name)
+        return _INSTANCES[name]
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown aero model {name!r}; available: {', '.join(_REGISTRY)}, "
+                         "or external:module:function[:jacobian_function]")
+    if name not in _INSTANCES:
+        _INSTANCES[name] = _REGISTRY[name]()
+    return _INSTANCES[name]

@@ -1,0 +1,220 @@
+"""Direct collocation of the minimum-lap-time OCP over arc length.
+
+States on a periodic, uniform s-grid (node k at s = k*h, h = L/N):
+``x = [n, xi, vx, vy, r]`` (lateral offset [m], heading error [rad], body
+velocities [m/s], yaw rate [rad/s]); controls ``u = [delta, Fx]`` (road-wheel
+steer [rad], longitudinal command [N]).  The dynamics are collocated with the
+trapezoidal rule between node k and node k+1 (node N is node 0: the lap is
+periodic by construction), the objective is the trapezoidal lap time
+``T = sum_k h * dt/ds_k``.  The path constraints (friction ellipse per axle,
+wheel power) are imposed at every node; track edges, steering lock and the
+force caps are simple bounds.
+
+All decision variables are scaled to order one (:data:`X_SCALE`,
+:data:`U_SCALE`).  The node physics is one small ``casadi.Function`` mapped
+over the grid (``.map(N)``) rather than an unrolled Python loop, and the NLP
+is expanded to SX for fast evaluation.
+
+The design ``theta`` enters as the NLP parameter ``p`` (the aero model is
+called on it inside the graph: symbolic expressions, or a ``casadi.Callback``
+for external solvers), so ``lam_p`` is the parametric sensitivity of the
+optimal lap time.  With ``free_design=True`` theta instead becomes a bounded
+decision variable (simultaneous design and trajectory optimisation).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from winglap.aero import AeroModel, compose
+
+from winglap.ocp.car import vehicle
+from winglap.ocp.car.params import CarParams
+
+STATE_NAMES = ("n", "xi", "vx", "vy", "r")
+CONTROL_NAMES = ("delta", "Fx")
+X_SCALE = np.array([5.0, 0.2, 100.0, 5.0, 1.0])
+U_SCALE = np.array([0.1, 1.0e4])
+PATH_NAMES = ("ellipse_front", "ellipse_rear", "power")
+
+
+#: Weights of the control-rate regularisation R = r_steer sum (d delta_s)^2 + r_Fx sum (d Fx_s)^2
+#: on the scaled control differences between nodes.  The steer term (1e-3, ~0.1 % of the
+#: objective) keeps the steering smooth.  The Fx term is small (1e-5).  A minimum-time lap
+#: drives the longitudinal force bang-bang (full power, full braking); without the term the
+#: nodes where it switches are degenerate (a constraint active with a vanishing multiplier),
+#: the KKT matrix at the optimum has near-null modes of Fx at single nodes (eigenvalues
+#: ~1e-7), and a warm-started re-solve after a ~1 % design change wandered for 17-27 Ipopt
+#: iterations.  With it: 3-7 (synthetic-3100, ds 2).  1e-6 already gave 4-5 iterations but left
+#: T*(theta) curved at the 1e-3 scale of the design (central differences of the lap time off
+#: the multiplier gradient by 8e-4 at a step of 1e-3 of the range; 8e-9 at 1e-5).  Its cost:
+#: +4.3 ms of lap time on synthetic-3100 (8e-5 relative, far below the discretisation error).
+DEFAULT_REG = (1e-3, 1e-5)
+
+
+def node_function(car: CarParams) -> ca.Function:
+    """One node: ``(x[5], u[2], kappa, aero[3]) -> (dx/ds[5], path[3], dt/ds)``.
+
+    ``aero = [CLA_car, CDA_car, beta_f]``; ``path`` are the three <= 1
+    constraints: front and rear friction-ellipse use, wheel power / limit.
+    """
+    x = ca.SX.sym("x", 5)
+    u = ca.SX.sym("u", 2)
+    kappa = ca.SX.sym("kappa")
+    aero = ca.SX.sym("aero", 3)
+    n, xi, vx, vy, r = ca.vertsplit(x)
+    delta, Fx = u[0], u[1]
+    b = vehicle.body_dynamics(car, vx, vy, r, delta, Fx, aero[0], aero[1], aero[2])
+    dt_ds, dn_ds, dxi_ds = vehicle.curvilinear_rates(n, xi, vx, vy, r, kappa)
+    dx = ca.vertcat(dn_ds, dxi_ds, dt_ds * b["vx_dot"], dt_ds * b["vy_dot"], dt_ds * b["r_dot"])
+    path = ca.vertcat(b["ellipse_front"], b["ellipse_rear"], b["power"] / car.wheel_power)
+    return ca.Function("node", [x, u, kappa, aero], [dx, path, dt_ds],
+                       ["x", "u", "kappa", "aero"], ["dx_ds", "path", "dt_ds"])
+
+
+def node_outputs(car: CarParams) -> ca.Function:
+    """Everything a result trace shows at one node (numeric post-processing)."""
+    x = ca.SX.sym("x", 5)
+    u = ca.SX.sym("u", 2)
+    kappa = ca.SX.sym("kappa")
+    aero = ca.SX.sym("aero", 3)
+    n, xi, vx, vy, r = ca.vertsplit(x)
+    b = vehicle.body_dynamics(car, vx, vy, r, u[0], u[1], aero[0], aero[1], aero[2])
+    dt_ds, _, _ = vehicle.curvilinear_rates(n, xi, vx, vy, r, kappa)
+    keys = ["ax", "ay", "Fx_front", "Fx_rear", "Fy_front", "Fy_rear", "Fz_front", "Fz_rear",
+            "ellipse_front", "ellipse_rear", "drive_force", "power", "alpha_front", "alpha_rear",
+            "drag", "downforce"]
+    out = ca.vertcat(*[b[k] for k in keys], dt_ds)
+    return ca.Function("node_out", [x, u, kappa, aero], [out]), keys + ["dt_ds"]
+
+
+@dataclass
+class Transcription:
+    """The parametric NLP and what is needed to read its solution."""
+
+    nlp: dict
+    N: int
+    h: float
+    s: np.ndarray
+    kappa: np.ndarray
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    n_design: int
+    free_design: bool
+    T_ref: float = 1.0
+    reg: tuple = (0.0, 0.0)
+    aero: object = None  # MX expression of the car aero [CLA, CDA, beta_f] in p (or the design variables)
+    design_sym: object = None  # the MX symbol the aero depends on: p, or the normalised design variables
+
+    @property
+    def nx(self) -> int:
+        return 7 * self.N + (self.n_design if self.free_design else 0)
+
+    def pack(self, X: np.ndarray, U: np.ndarray, z_design: np.ndarray | None = None) -> np.ndarray:
+        """Physical states (5,N) and controls (2,N) -> scaled decision vector (node-major)."""
+        W = np.vstack([X / X_SCALE[:, None], U / U_SCALE[:, None]])
+        w = W.ravel(order="F")
+        if self.free_design:
+            w = np.concatenate([w, z_design])
+        return w
+
+    def unpack(self, w: np.ndarray):
+        w = np.asarray(w).ravel()
+        N = self.N
+        W = w[: 7 * N].reshape((7, N), order="F")
+        X = W[:5] * X_SCALE[:, None]
+        U = W[5:] * U_SCALE[:, None]
+        z = w[7 * N:] if self.free_design else None
+        return X, U, z
+
+    def constraint_location(self, i: int) -> tuple[str, float]:
+        """Name and arc length [m] of constraint row ``i`` (8 rows per node)."""
+        k, j = divmod(i, 8)
+        name = f"dynamics defect of {STATE_NAMES[j]}" if j < 5 else PATH_NAMES[j - 5]
+        return name, float(self.s[k])
+
+
+def transcribe(track, ds: float, car: CarParams, model: AeroModel, *,
+               free_design: bool = False, T_ref: float = 60.0,
+               reg: tuple[float, float] = DEFAULT_REG) -> Transcription:
+    """Build the NLP on a uniform grid of spacing about ``ds`` [m] (dividing the lap exactly)."""
+    L = float(track.length)
+    N = max(int(round(L / ds)), 20)
+    h = L / N
+    s = np.arange(N) * h
+    kappa = np.asarray(track.kappa_at(s), dtype=float)
+    wl, wr = (np.asarray(w, dtype=float) for w in track.widths_at(s))
+    n_hi = wl - car.half_width
+    n_lo = -(wr - car.half_width)
+    narrow = np.flatnonzero(n_hi - n_lo <= 0.0)
+    if narrow.size:
+        k = narrow[0]
+        raise ValueError(
+            f"track {track.name} is too narrow for the car at s = {s[k]:.1f} m: width "
+            f"{wl[k] + wr[k]:.2f} m, the car needs more than {2 * car.half_width:.2f} m "
+            f"({narrow.size} of {N} nodes too narrow)"
+        )
+
+    nd = len(model.space)
+    Wv = ca.MX.sym("W", 7 * N)  # node-major: [n, xi, vx, vy, r, delta, Fx] scaled, node by node
+    Wm = ca.reshape(Wv, 7, N)
+    Xs, Us = Wm[:5, :], Wm[5:, :]
+    if free_design:
+        Z = ca.MX.sym("z", nd)  # normalised design in [0, 1]
+        theta = model.space.low + Z * (model.space.high - model.space.low)
+        P = ca.MX.sym("p", 0)
+        w = ca.vertcat(Wv, Z)
+    else:
+        P = ca.MX.sym("p", nd)
+        theta = P
+        w = Wv
+
+    wing = model.casadi_function()(theta)
+    car_aero = compose(_wing_view(wing))
+    aero = ca.vertcat(car_aero.CLA, car_aero.CDA, car_aero.beta_f)
+
+    F = node_function(car).map(N, "serial")
+    X = Xs * ca.DM(X_SCALE)
+    U = Us * ca.DM(U_SCALE)
+    dx, path, dt_ds = F(X, U, ca.DM(kappa).T, aero)
+    dxs = dx / ca.DM(X_SCALE)
+    Xn = ca.horzcat(Xs[:, 1:], Xs[:, 0])
+    dxn = ca.horzcat(dxs[:, 1:], dxs[:, 0])
+    defect = Xn - Xs - 0.5 * h * (dxs + dxn)
+    T = h * ca.sum2(dt_ds)
+    dU = ca.horzcat(Us[:, 1:], Us[:, 0]) - Us
+    R = reg[0] * ca.sumsqr(dU[0, :]) + reg[1] * ca.sumsqr(dU[1, :])
+    g = ca.vec(ca.vertcat(defect, path))  # node-major: 5 defects + 3 path rows per node
+    nlp = {"x": w, "p": P, "f": T / T_ref + R, "g": g}
+
+    big = np.inf
+    x_lo = np.array([0.0, -1.2, 5.0, -30.0, -4.0])
+    x_hi = np.array([0.0, 1.2, 130.0, 30.0, 4.0])
+    lbX = np.tile(x_lo[:, None], (1, N))
+    ubX = np.tile(x_hi[:, None], (1, N))
+    lbX[0], ubX[0] = n_lo, n_hi
+    u_lo = np.array([-car.delta_max, -car.brake_force_max])
+    u_hi = np.array([car.delta_max, car.drive_force_max])
+    lbU = np.tile(u_lo[:, None], (1, N))
+    ubU = np.tile(u_hi[:, None], (1, N))
+    lbx = np.vstack([lbX / X_SCALE[:, None], lbU / U_SCALE[:, None]]).ravel(order="F")
+    ubx = np.vstack([ubX / X_SCALE[:, None], ubU / U_SCALE[:, None]]).ravel(order="F")
+    if free_design:
+        lbx = np.concatenate([lbx, np.zeros(nd)])
+        ubx = np.concatenate([ubx, np.ones(nd)])
+    lbg = np.tile(np.r_[np.zeros(5), np.full(3, -big)], N)
+    ubg = np.tile(np.r_[np.zeros(5), np.ones(3)], N)
+    return Transcription(nlp=nlp, N=N, h=h, s=s, kappa=kappa, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg,
+                         n_design=nd, free_design=free_design, T_ref=T_ref, reg=tuple(reg), aero=aero,
+                         design_sym=Z if free_design else P)
+
+
+class _wing_view:
+    """Adapter: a 3-vector [CLA, CDA, x_CoP] seen as a WingAero for :func:`compose`."""
+
+    def __init__(self, v):
+        self.CLA, self.CDA, self.x_CoP = v[0], v[1], v[2]

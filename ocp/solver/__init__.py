@@ -1,0 +1,17 @@
+"""Solving the lap: the lap OCP and its Ipopt settings, raced cold starts, the compiled NLP,
+results.
+"""
+from winglap._lazy import exports
+
+_EXPORTS = {
+    "LapOCP": ".lap",
+    "IpoptSettings": ".lap",
+    "SolveError": ".lap",
+    "Warm": ".lap",
+    "solve_lap": ".lap",
+    "LapResult": ".results",
+    "CompiledLapOCP": ".compiled",
+    "compiled_ocp": ".compiled",
+}
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = exports(__name__, _EXPORTS)

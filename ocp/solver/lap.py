@@ -1,0 +1,567 @@
+"""Solve the lap: initial guess, Ipopt, the design gradient from the multipliers.
+
+:class:`LapOCP` builds the parametric NLP once for a (track, grid, car, aero
+model) and re-solves it for any design (cold, or warm-started from a previous
+solution).  Every solve returns a :class:`~ocp.results.LapResult` with the lap
+time, the traces, Ipopt's statistics and ``dT/dtheta``; a solve that Ipopt
+does not converge raises :class:`SolveError` with Ipopt's status and where on
+the lap the worst constraint violation sits, never a lap time.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from winglap.aero import DEFAULT_LAP_MODEL, AeroModel, get_model
+
+from winglap.ocp.car import vehicle
+from winglap.ocp.car.params import CarParams, default_car
+from winglap.ocp.nlp.derivatives import nlp_derivative_builder
+from winglap.ocp.car.qss import qss_lap
+from winglap.ocp.solver import race as _race
+from winglap.ocp.solver.blas import blas_threads
+from winglap.ocp.sensitivity.gradient import RegularisationSensitivity
+from winglap.ocp.solver.results import LapResult
+from winglap.ocp.nlp.transcription import DEFAULT_REG, U_SCALE, X_SCALE, node_outputs, transcribe
+
+OK_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+class SolveError(RuntimeError):
+    """Ipopt did not converge; carries the status and the worst violation's place."""
+
+    def __init__(self, msg: str, status: str, s_worst: float | None, stats: dict | None = None):
+        super().__init__(msg)
+        self.status = status
+        self.s_worst = s_worst
+        self.stats = stats or {}
+
+
+@dataclass
+class IpoptSettings:
+    tol: float = 1e-9
+    acceptable_tol: float = 1e-6
+    max_iter: int = 3000
+    mu_strategy: str = "adaptive"
+    print_level: int = 0
+    linear_solver: str = "mumps"
+    extra: dict = field(default_factory=dict)
+    # cold starts: abandon a start after this many iterations and try the next guess
+    # (0 disables restarts); the friction margins of the next guesses' speed profiles
+    restart_after: int = 300
+    restart_margins: tuple = (0.75, 0.6)
+    # the friction margin of the first cold guess's quasi-steady speed profile
+    guess_margin: float = 0.9
+    # warm starts: after this many iterations without convergence, solve cold instead (0: never)
+    warm_fallback_after: int = 100
+    # warm starts: from the tangential predictor (ocp.sensitivity.Tangent, the first-order update of
+    # the primal-dual point for the design change) with the barrier held at its floor, when the
+    # predictor changes the sign of at most tangent_max_flips multipliers (active-set changes);
+    # otherwise, or with warm_tangent=False, from the previous point as it is (adaptive barrier)
+    warm_tangent: bool = True
+    tangent_max_flips: int = 5
+    # race the first two cold guesses on two cores (None: when a core is free, see ocp.race)
+    race: bool | None = None
+    # threads evaluating the node functions in solves that do not race (None: the usable cores,
+    # at most 4; see ocp.race.eval_threads)
+    threads: int | None = None
+
+    def options(self) -> dict:
+        o = {
+            "tol": self.tol,
+            "acceptable_tol": self.acceptable_tol,
+            "acceptable_iter": 10,
+            "max_iter": self.max_iter,
+            "mu_strategy": self.mu_strategy,
+            "print_level": self.print_level,
+            "linear_solver": self.linear_solver,
+            "sb": "yes",
+        }
+        o.update(self.extra)
+        return o
+
+
+def _nlpsol_derivatives(derivs: dict) -> dict:
+    """The ``grad_f``/``jac_g``/``hess_lag`` options of ``nlpsol`` in a derivative set (the
+    ``_``-prefixed entries are the gradient's own)."""
+    return {k: f for k, f in derivs.items() if not k.startswith("_")}
+
+
+# MUMPS for the warm re-solves: AMD ordering, no maximum-transversal permutation, no scaling
+WARM_MUMPS = {"mumps_pivot_order": 0, "mumps_permuting_scaling": 0, "mumps_scaling": 0}
+
+
+@dataclass
+class Warm:
+    """A previous solution to start from (primal and dual); ``p``: the NLP parameter it was
+    solved at (None if unknown: then no tangential predictor, see :meth:`LapOCP.solve`)."""
+
+    x: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    p: np.ndarray | None = None
+
+
+class LapOCP:
+    """The minimum-time lap of one track as a parametric NLP in the design.
+
+    Parameters: ``track`` (a :class:`tracks.Track`), ``ds`` grid step [m],
+    ``model`` aero model name or instance, ``car`` parameters (default: the
+    bundled F1-like car), ``free_design`` to make theta a decision variable.
+
+    ``aero_route`` says how the wing enters a fixed-design NLP: ``"symbolic"``
+    (the model's expressions of theta inside the NLP, theta the parameters),
+    ``"parameters"`` (the wing values a = (CLA, CDA, x_CoP) are the NLP
+    parameters; the model is evaluated once per solve and the design gradient is
+    ``J(theta)' dT/da``), or ``"auto"``: the model's ``parameter_route`` (external
+    solvers and the expensive ``vlm``), symbolic otherwise and always with
+    ``free_design``.  Both routes give the same lap and gradient (tested).
+    """
+
+    def __init__(self, track, ds: float = 2.0, model: str | AeroModel = DEFAULT_LAP_MODEL,
+                 car: CarParams | None = None, *, free_design: bool = False,
+                 ipopt: IpoptSettings | None = None, expand: bool = False,
+                 reg: tuple[float, float] = DEFAULT_REG, aero_route: str = "auto"):
+        t0 = time.perf_counter()
+        self.track = track
+        self.ds = ds
+        self.model = get_model(model)
+        self.space = self.model.space
+        self.car = car or default_car()
+        self.free_design = free_design
+        self.ipopt = ipopt or IpoptSettings()
+        # external solvers (aero/callback.py) have no expressions: always the parameter route
+        self.external = not self.model.symbolic
+        if aero_route not in ("auto", "symbolic", "parameters"):
+            raise ValueError(f"aero_route must be 'auto', 'symbolic' or 'parameters', got {aero_route!r}")
+        if self.external and (free_design or aero_route == "symbolic"):
+            raise ValueError(f"aero model {self.model.name!r} is an external solver: "
+                             + ("the simultaneous (free-design) NLP needs its second derivatives; optimise "
+                                "the design with lap_optimal_outer or ocp.surrogate_tr.lap_optimal_trust_"
+                                "region instead" if free_design else
+                                "it has no expressions for the symbolic route; use aero_route='parameters'"))
+        if free_design and aero_route == "parameters":
+            raise ValueError("aero_route='parameters' is for fixed designs; the simultaneous (free-design) "
+                             "NLP has the design as variables and needs the symbolic route")
+        self.parameter_route = self.external or aero_route == "parameters" or (
+            aero_route == "auto" and not free_design and self.model.parameter_route)
+        nlp_model = self.model.parameter_model() if self.parameter_route else self.model
+        self.tr = transcribe(track, ds, self.car, nlp_model, free_design=free_design, reg=reg)
+        opts = {"ipopt": self.ipopt.options(), "print_time": False, "error_on_fail": False}
+        self.hand_derivatives = nlp_model.symbolic
+        # lam_p from the hand-built parameter derivatives (RegularisationSensitivity.gradient, which
+        # the regularisation's share evaluates anyway) rather than nlpsol's reverse sweep of the
+        # whole NLP: the same numbers (to 1e-15, tested), 16 ms less per solve at ds 2, and no
+        # nlp_grad function to build (15 ms per Ipopt instance).  Only where the objective does
+        # not depend on p, as lam_p = -g_p' lam_g assumes
+        self.own_lam_p = self.hand_derivatives and not free_design \
+            and not ca.depends_on(self.tr.nlp["f"], self.tr.nlp["p"])
+        if self.own_lam_p:
+            opts.update(calc_lam_p=False, no_nlp_grad=True)
+        self._sens = None
+        self.threads = 1
+        if self.hand_derivatives:
+            # the raced solves evaluate in one thread each (ocp.race.eval_threads), the others
+            # in self.threads; the serial set is also the one exported to C
+            derivatives = nlp_derivative_builder(self.tr, self.car)
+            self._derivs = derivatives(1)
+            self.threads = _race.eval_threads(self.ipopt.threads)
+            self._derivs_par = derivatives(self.threads) if self.threads > 1 else self._derivs
+            self._opts_serial = dict(opts, **_nlpsol_derivatives(self._derivs))
+            opts = dict(opts, **_nlpsol_derivatives(self._derivs_par))
+        else:
+            opts["expand"] = expand and self.model.symbolic
+            self._opts_serial = opts
+        self._nlp = self.tr.nlp  # what the solvers solve (the compiled OCP swaps in its library)
+        self.solver = ca.nlpsol("lap", "ipopt", self._nlp, opts)
+        self._opts = opts
+        self._warm_solver = None
+        self._warm_near_solver = None
+        self._budget = None  # the cold solver with the restart budget, built on first need
+        self._racers: dict = {}  # the race's solvers, built on first need (see ocp.race)
+        self._race_board = None
+        self._out_fun, self._out_keys = node_outputs(self.car)
+        self._last: Warm | None = None
+        self.build_s = time.perf_counter() - t0
+
+    # -- initial guess ----------------------------------------------------
+    def initial_guess(self, theta: np.ndarray, friction_margin: float = 0.9) -> np.ndarray:
+        """Quasi-steady speed on the centre line with consistent yaw rate, steer and force.
+
+        The speed profile is the forward-backward point-mass lap (with
+        downforce, drag, power, a friction margin); at every node the side
+        slip, steer and longitudinal command are then solved (Newton, on the
+        same vehicle model) so that the car is in quasi-steady equilibrium:
+        yaw rate v*kappa, no side-slip or yaw acceleration, and the
+        longitudinal acceleration of the speed profile.
+        """
+        tr, car = self.tr, self.car
+        aero = self.model.car(theta)
+        CLA, CDA, beta = float(aero.CLA), float(aero.CDA), float(aero.beta_f)
+        q = qss_lap(car, tr.s, tr.kappa, self.track.length, CLA, CDA, beta, friction_margin)
+        v, r = q.v, q.v * tr.kappa
+        y = np.vstack([np.zeros(tr.N), np.clip(car.wheelbase * tr.kappa, -car.delta_max, car.delta_max),
+                       car.mass * q.ax])  # vy, delta, Fx
+
+        def residual(y):
+            b = vehicle.body_dynamics(car, v, y[0], r, y[1], y[2], CLA, CDA, beta)
+            # body-frame balance: vx_dot - vy r = ax_target, vy_dot + vx r = v^2 kappa
+            return np.vstack([b["vx_dot"] - y[0] * r - q.ax, b["vy_dot"] + v * r - v * r, b["r_dot"]])
+
+        steps = np.array([1e-4, 1e-6, 1.0])[:, None]
+        for _ in range(12):
+            res = residual(y)
+            J = np.empty((tr.N, 3, 3))
+            for j in range(3):
+                dy = np.zeros_like(y)
+                dy[j] = steps[j]
+                J[:, :, j] = ((residual(y + dy) - res) / steps[j]).T
+            try:
+                step = np.linalg.solve(J, res.T[:, :, None])[:, :, 0].T
+            except np.linalg.LinAlgError:
+                break
+            y = y - np.clip(step, -np.array([[1.0], [0.05], [5e3]]), np.array([[1.0], [0.05], [5e3]]))
+            y[1] = np.clip(y[1], -car.delta_max, car.delta_max)
+            y[2] = np.clip(y[2], -car.brake_force_max, car.drive_force_max)
+        X = np.vstack([np.zeros(tr.N), np.zeros(tr.N), v, y[0], r])
+        U = np.vstack([y[1], y[2]])
+        z = self.space.normalise(theta) if self.free_design else None
+        return self.tr.pack(X, U, z)
+
+    # -- solve ----------------------------------------------------------------
+    def solve(self, theta=None, *, warm: Warm | bool | None = None) -> LapResult:
+        """Solve at design ``theta`` (default baseline).
+
+        ``warm=True`` starts from the last solution of this OCP (primal and
+        dual), a :class:`Warm` from that one; default is a cold start from the
+        quasi-steady guess.  With ``free_design`` theta is the starting design.
+        OpenBLAS runs in one thread meanwhile (:mod:`ocp.blas`).
+        """
+        theta = self.space.validate(self.space.baseline if theta is None else theta)
+        with blas_threads(1):
+            return self._solve(theta, warm)
+
+    def _solve(self, theta, warm) -> LapResult:
+        t0 = time.perf_counter()
+        if warm is True:
+            warm = self._last
+        args = dict(lbx=self.tr.lbx, ubx=self.tr.ubx, lbg=self.tr.lbg, ubg=self.tr.ubg)
+        p = self.model.outputs(theta) if self.parameter_route else theta  # the NLP parameter
+        if not self.free_design:
+            args["p"] = p
+        if isinstance(warm, Warm):
+            sizes = (warm.x.size, warm.lam_x.size, warm.lam_g.size)
+            if sizes != (self.tr.nx, self.tr.nx, self.tr.lbg.size):
+                raise ValueError(
+                    f"warm start does not fit this OCP ({self.track.name}, {self.tr.N} nodes): it has "
+                    f"{sizes[0]} variables, {sizes[1]} bound and {sizes[2]} constraint multipliers, the "
+                    f"NLP {self.tr.nx}, {self.tr.nx} and {self.tr.lbg.size} (a solution of another track, "
+                    f"grid step or design mode?)")
+            start, solver, mode = warm, self._warm(), "primal-dual"
+            pred = self._predict(warm, p)
+            if pred is not None and pred[1] <= self.ipopt.tangent_max_flips:
+                start, solver = pred[0], self._warm_near()
+                mode = f"tangent, {pred[1]} active-set changes, barrier held at its floor"
+            elif pred is not None:  # the linear model's active set is off: the previous point as it is
+                mode = f"primal-dual (the tangent changes {pred[1]} active-set members)"
+            args.update(x0=start.x, lam_x0=start.lam_x, lam_g0=start.lam_g)
+            opts_warm = True
+            sol = solver(**args)
+            stats = dict(solver.stats())
+            stats["warm_mode"] = mode
+            budget = self.ipopt.warm_fallback_after
+            if budget and stats.get("return_status") not in OK_STATUSES \
+                    and int(stats.get("iter_count", 0)) >= budget:
+                # the warm start wandered (a far design): a cold start is cheaper and more reliable
+                warm_it = int(stats["iter_count"])
+                cold_args = {k: v for k, v in args.items() if k not in ("x0", "lam_x0", "lam_g0")}
+                sol, stats = self._cold(theta, cold_args)
+                stats["attempts"] = [{"friction_margin": None, "status": "warm start abandoned",
+                                      "iterations": warm_it}] + stats["attempts"]
+                stats["iter_count"] += warm_it
+                stats["warm_mode"] = f"{mode}, abandoned for a cold start"
+                opts_warm = False
+        else:
+            opts_warm = False
+            sol, stats = self._cold(theta, args)
+        wall = time.perf_counter() - t0
+        status = stats.get("return_status", "unknown")
+        x = np.array(sol["x"]).ravel()
+        if status not in OK_STATUSES:
+            name, s_w, viol = self._worst_violation(x, p)
+            raise SolveError(
+                f"Ipopt did not converge on {self.track.name} (status {status}, "
+                f"{stats.get('iter_count', '?')} iterations): worst constraint violation "
+                f"{viol:.2e} ({name}) at s = {s_w:.1f} m",
+                status, s_w, stats)
+        self._last = Warm(x, np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel(),
+                          None if self.free_design else np.array(p, float))
+        self._last_theta = theta
+        self._last_p = p
+        if self.free_design:
+            theta_opt = self.space.denormalise(np.clip(self._last.x[7 * self.tr.N:], 0, 1))
+            grad = self._design_gradient_free()
+            grad_wall = 0.0
+        else:
+            theta_opt = theta
+            tg = time.perf_counter()
+            grad, lam_p = self._design_gradient(x, p, sol)
+            if self.parameter_route:  # chain rule through the wing's 3 x n Jacobian
+                Jw = self.model.jacobian(theta)
+                dT_da, grad = grad, Jw.T @ grad
+            grad_wall = time.perf_counter() - tg
+        res = self._result(x, theta_opt, grad, stats, wall, opts_warm)
+        res.attempts = list(stats.get("attempts", []))
+        res.warm_mode = stats.get("warm_mode", "")
+        res.objective = float(sol["f"]) * self.tr.T_ref
+        res.gradient_wall_s = grad_wall
+        if not self.free_design:
+            res.dJ_dtheta = -lam_p * self.tr.T_ref
+        if self.parameter_route:
+            res.dT_da = dT_da  # dT/d(CLA, CDA, x_CoP) of the wing
+            res.dJ_da = self._last_dJ_da = res.dJ_dtheta  # the same for the objective J (of output_hessian)
+            res.dJ_dtheta = Jw.T @ res.dJ_dtheta
+        return res
+
+    def _cold(self, theta, args):
+        """Cold solve from the quasi-steady guess, with restarts.
+
+        The lap NLP is non-convex and Ipopt's path from a cold start is erratic:
+        most starts converge in 30-150 iterations, a few wander for thousands
+        (and can end in a poor local minimum).  So the first guesses get a budget
+        of ``IpoptSettings.restart_after`` iterations each; a start that has not
+        converged by then is abandoned and the next guess (a lower friction
+        margin of the quasi-steady speed profile, see ``restart_margins``) is
+        tried; the last attempt runs to ``max_iter``.  ``stats["attempts"]``
+        lists every attempt; ``iter_count`` is the total.
+
+        With a free core the first two guesses run at the same time, the second
+        in a forked worker process, and the one that converges in fewer iterations is kept
+        (:mod:`ocp.race`); ``iter_count`` is then the winner's (plus those of any
+        sequential attempts after a race that neither guess won).
+        """
+        margins = (self.ipopt.guess_margin,) + tuple(self.ipopt.restart_margins)
+        budget = self.ipopt.restart_after
+        if not budget or budget >= self.ipopt.max_iter:
+            margins = margins[:1]
+        attempts, total, first = [], 0, 0
+        if len(margins) >= 2 and _race.race_possible(self.ipopt.race, self.ipopt.print_level):
+            # the first two guesses at once (the second in a forked worker); the fewest iterations win
+            entries = [(self._racer(k, last=len(margins) == k + 1),
+                        (lambda m=m: self.initial_guess(theta, friction_margin=m)),
+                        {"friction_margin": m, "raced": True}) for k, m in enumerate(margins[:2])]
+            win, results = _race.race(entries, args, self._race_board, OK_STATUSES)
+            attempts = [a for _, _, a in results]
+            if win is not None:
+                sol, stats, _ = results[win]
+                stats = dict(stats, iter_count=attempts[win]["iterations"], attempts=attempts)
+                return sol, stats
+            total, first = max(a["iterations"] for a in attempts), 2  # both ran side by side
+        sol, stats = None, {}
+        for k in range(first, len(margins)):
+            margin = margins[k]
+            last = k == len(margins) - 1
+            solver = self.solver if last else self._budget_solver()
+            sol = solver(**dict(args, x0=self.initial_guess(theta, friction_margin=margin)))
+            stats = dict(solver.stats())
+            total += int(stats.get("iter_count", 0))
+            attempts.append(_race.attempt_record({"friction_margin": margin}, stats))
+            if stats.get("return_status") in OK_STATUSES:
+                break
+        if sol is None:  # the race was the whole sequence and neither guess converged
+            sol, stats, _ = next((r for r in results if r[0] is not None), results[0])
+            stats = dict(stats)
+            if sol is None:
+                raise SolveError(f"Ipopt did not converge on {self.track.name}: "
+                                 + "; ".join(f"margin {a['friction_margin']}: {a['status']}" for a in attempts),
+                                 attempts[-1]["status"], None, {"attempts": attempts})
+        stats["iter_count"] = total
+        stats["attempts"] = attempts
+        return sol, stats
+
+    def _racer(self, k: int, last: bool):
+        """Race entry k's solver: the budget solver's options (no budget if ``last``) and an
+        iteration callback in slot k of the race's board (:class:`ocp.race.Board`)."""
+        if (k, last) not in self._racers:
+            if self._race_board is None:
+                self._race_board = _race.Board(2)
+            nx, ng = self.tr.nlp["x"].numel(), self.tr.nlp["g"].numel()
+            cb = _race.IterationCounter(f"lap_race_counter_{k}", nx, ng, self.tr.nlp["p"].numel())
+            cb.board, cb.slot = self._race_board, k
+            budget = {} if last else {"max_iter": int(self.ipopt.restart_after)}
+            self._racers[(k, last)] = (self._variant(f"lap_race_{k}", budget, serial=True,
+                                                     iteration_callback=cb), cb)
+        return self._racers[(k, last)][0]
+
+    def _variant(self, name: str, ipopt: dict, serial: bool = False, **opts):
+        """Another Ipopt instance of this NLP: the OCP's options with ``ipopt`` overriding Ipopt's
+        and ``opts`` CasADi's; ``serial``: its derivatives evaluated in one thread (a racer)."""
+        o = dict(self._opts_serial if serial else self._opts, **opts)
+        o["ipopt"] = dict(o["ipopt"], **ipopt)
+        return ca.nlpsol(name, "ipopt", self._nlp, o)
+
+    def _budget_solver(self):
+        """The cold solver with ``max_iter`` = ``restart_after`` (for the abandoned starts)."""
+        if self._budget is None:
+            self._budget = self._variant("lap_budget", {"max_iter": int(self.ipopt.restart_after)})
+        return self._budget
+
+    def _warm(self):
+        """A second Ipopt instance that starts from the given primal-dual point at a small barrier.
+
+        With MUMPS it orders the KKT matrix by AMD without MUMPS's permutation and scaling pass
+        (:data:`WARM_MUMPS`): MUMPS's analysis, once per Ipopt call, drops from ~90 to ~8 ms on
+        synthetic-3100 at ds 2, the largest fixed cost of a short warm solve.  Measured on four
+        tracks and six design changes each: the same iteration counts, lap times equal to
+        1e-13 s and gradients to 1e-11.  The cold solves keep MUMPS's defaults: there the
+        setting changes Ipopt's paths (32 Sobol designs: median 31 iterations either way, the
+        worst 322 instead of 201)."""
+        if self._warm_solver is None:
+            self._warm_solver = self._variant("lap_warm", self.warm_ipopt_options())
+        return self._warm_solver
+
+    def _predict(self, warm: Warm, p) -> tuple[Warm, int] | None:
+        """The tangential predictor's start at parameter ``p`` and its count of active-set changes
+        (see :class:`ocp.sensitivity.Tangent`), or None (then the plain warm start): without
+        ``IpoptSettings.warm_tangent``, for the simultaneous NLP, an external aero model, or a
+        ``warm`` that does not say its parameter.  The factorisation the last gradient left is
+        reused when ``warm`` is that solution (compared by value, so a copy shipped between
+        processes counts); otherwise it is made here (~75 ms at ds 2 on synthetic-3100).
+        Either way the start is a function of ``warm`` and ``p`` alone, so a season's results do
+        not depend on which process solved what before."""
+        if not self.ipopt.warm_tangent or self.free_design or not self.hand_derivatives or warm.p is None:
+            return None
+        pred = self._sensitivity().tangent_at(warm.x, warm.p, warm.lam_g, warm.lam_x).predict(p)
+        if pred is None:
+            return None
+        x, lam_x, lam_g, flips = pred
+        return Warm(x, lam_x, lam_g, np.array(p, float)), flips
+
+    def _warm_near(self):
+        """The warm solver for a predicted start near the new solution: the barrier held at Ipopt's
+        floor ``mu_min`` (monotone), where the previous solve ended, instead of the adaptive
+        barrier's re-centring.  ``benchmarks/bench_warm_tangent.py`` measures it on 13 design
+        changes on each of four tracks: for the small ones (at most ``tangent_max_flips``
+        active-set changes) fewer iterations than the plain warm start (Spielberg: 30 against 62
+        over nine changes); past that the linear model is off and a fixed tiny barrier crawls
+        (Monza, 0.3 deg of wing incidence: 163 iterations against 16 from the plain start)."""
+        if self._warm_near_solver is None:
+            mu = float(self.ipopt.options().get("mu_min", 1e-11))
+            self._warm_near_solver = self._variant(
+                "lap_warm_near", dict(self.warm_ipopt_options(), mu_strategy="monotone", mu_init=mu))
+        return self._warm_near_solver
+
+    def warm_ipopt_options(self) -> dict:
+        """The Ipopt options the warm re-solves add to the cold ones (``IpoptSettings.extra``
+        overrides the MUMPS settings)."""
+        linear = WARM_MUMPS if self.ipopt.linear_solver == "mumps" else {}
+        return dict({k: v for k, v in linear.items() if k not in self.ipopt.extra},
+                    warm_start_init_point="yes", mu_init=1e-6,
+                    max_iter=int(self.ipopt.warm_fallback_after or self.ipopt.max_iter),
+                    warm_start_bound_push=1e-9, warm_start_slack_bound_push=1e-9,
+                    warm_start_mult_bound_push=1e-9)
+
+    def _design_gradient(self, x, theta, sol) -> tuple[np.ndarray, np.ndarray]:
+        """``(dT*/dtheta [s per unit], lam_p)``: the multiplier gradient of the objective, less the
+        regularisation's share (see :mod:`ocp.sensitivity`); ``lam_p`` nlpsol's or, with
+        ``own_lam_p``, from the parameter derivatives that share needs anyway."""
+        correction = any(self.tr.reg)
+        if self.own_lam_p:
+            lam_p, dR = self._sensitivity().gradient(x, theta, self._last.lam_g, self._last.lam_x, correction)
+        else:
+            lam_p = np.array(sol["lam_p"]).ravel()
+            dR = self._sensitivity().analyse(x, theta, self._last.lam_g, self._last.lam_x)[0] \
+                if correction else 0.0
+        return (-lam_p - dR) * self.tr.T_ref, lam_p
+
+    def design_hessian(self) -> np.ndarray:
+        """d2T*/dtheta2 [s per unit^2] at the last solution (fixed-design OCP).
+
+        The reduced Hessian of the optimal objective from one factorisation of the
+        primal-dual KKT matrix (:mod:`ocp.sensitivity`), times T_ref.  It leaves out
+        the second-order share of the small regularisation, so it is exact up to
+        that share (~0.1 %): enough for Newton steps on the design.
+        """
+        if self.free_design or not self.hand_derivatives or self._last is None:
+            raise RuntimeError("design_hessian needs a solved fixed-design OCP with symbolic aero")
+        if self.parameter_route:
+            if self.external:
+                raise RuntimeError(f"design_hessian: aero model {self.model.name!r} is an external solver "
+                                   "without second derivatives, so d2T/dtheta2 is not available; "
+                                   "output_hessian() gives the Hessian in the wing values (CLA, CDA, x_CoP)")
+            # chain rule: J' H_aa J + sum_i dJ/da_i hess(a_i), the wing's curvature from its AD
+            theta = self._last_theta
+            Jw = self.model.jacobian(theta)
+            return Jw.T @ self._reduced_hessian() @ Jw + self.model.output_curvature(theta, self._last_dJ_da)
+        return self._reduced_hessian()
+
+    def output_hessian(self) -> np.ndarray:
+        """Parameter route: the Hessian in the wing values a = (CLA, CDA, x_CoP) (3 x 3, s per
+        unit^2) at the last solution: the reduced Hessian of the NLP in its parameters, exact up
+        to the small regularisation's second-order share, as :meth:`design_hessian`."""
+        if not self.parameter_route or self._last is None:
+            raise RuntimeError("output_hessian needs a solved OCP on the parameter route "
+                               "(an external or vlm aero model)")
+        return self._reduced_hessian()
+
+    def _sensitivity(self) -> RegularisationSensitivity:
+        """The adjoint machinery of the gradient and the design Hessian, built on first use."""
+        if self._sens is None:
+            self._sens = RegularisationSensitivity(self.tr, self._derivs_par)
+        return self._sens
+
+    def _reduced_hessian(self) -> np.ndarray:
+        last = self._last
+        _, H = self._sensitivity().analyse(last.x, self._last_p, last.lam_g, last.lam_x, hessian=True)
+        return H * self.tr.T_ref
+
+    def _design_gradient_free(self) -> np.ndarray:
+        """For the simultaneous NLP: dT/dtheta is the reduced gradient on the design block
+        (the design-bound multipliers, rescaled from normalised to physical units)."""
+        lam = self._last.lam_x[7 * self.tr.N:]
+        return -lam * self.tr.T_ref / (self.space.high - self.space.low)
+
+    def _worst_violation(self, x: np.ndarray, theta: np.ndarray):
+        gfun = ca.Function("g", [self.tr.nlp["x"], self.tr.nlp["p"]], [self.tr.nlp["g"]])
+        g = np.array(gfun(x, [] if self.free_design else theta)).ravel()
+        viol = np.maximum(self.tr.lbg - g, 0) + np.maximum(g - self.tr.ubg, 0)
+        i = int(np.nanargmax(np.where(np.isfinite(viol), viol, np.inf)))
+        name, s_w = self.tr.constraint_location(i)
+        return name, s_w, float(viol[i])
+
+    def _result(self, x, theta, grad, stats, wall, warm) -> LapResult:
+        tr = self.tr
+        X, U, _ = tr.unpack(x)
+        aero = self.model.car(theta)
+        aero3 = np.array([float(aero.CLA), float(aero.CDA), float(aero.beta_f)])
+        out = np.array(self._out_fun.map(tr.N)(X, U, tr.kappa[None, :], aero3))
+        traces = {k: out[i] for i, k in enumerate(self._out_keys)}
+        dt_ds = traces.pop("dt_ds")
+        lap = float(tr.h * dt_ds.sum())
+        t = np.concatenate([[0.0], np.cumsum(0.5 * tr.h * (dt_ds + np.roll(dt_ds, -1)))[:-1]])
+        px, py = self.track.xy_at(tr.s, X[0])
+        traces.update(s=tr.s, t=t, x=px, y=py, n=X[0], xi=X[1], vx=X[2], vy=X[3], r=X[4],
+                      v=np.hypot(X[2], X[3]), delta=U[0], Fx=U[1], kappa=tr.kappa,
+                      power_use=traces["power"] / self.car.wheel_power)
+        wing = self.model.evaluate(theta)
+        return LapResult(
+            track=self.track.name, model=self.model.name, ds=tr.h, n_nodes=tr.N,
+            lap_time=lap, design=np.asarray(theta, float), design_names=self.space.names,
+            dT_dtheta=grad, status=stats["return_status"], iterations=int(stats["iter_count"]),
+            solve_wall_s=wall, build_wall_s=self.build_s, warm_start=warm,
+            wing={"CLA": wing[0], "CDA": wing[1], "x_CoP": wing[2]},
+            car_aero={"CLA": aero3[0], "CDA": aero3[1], "beta_f": aero3[2]},
+            traces=traces, free_design=self.free_design,
+        )
+
+
+def solve_lap(track, theta=None, ds: float = 2.0, model: str | AeroModel = DEFAULT_LAP_MODEL,
+              car: CarParams | None = None, **kw) -> LapResult:
+    """One cold solve: build the NLP and solve it (``solve_wall_s`` includes the build)."""
+    ocp = LapOCP(track, ds, model, car, **kw)
+    res = ocp.solve(theta)
+    res.solve_wall_s += ocp.build_s
+    return res

@@ -1,0 +1,6 @@
+"""``python -m winglap.studies.season``."""
+import sys
+
+from winglap.studies.season.study import main
+
+sys.exit(main())

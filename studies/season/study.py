@@ -1,0 +1,274 @@
+"""Season-wide wing: one rear wing for several tracks versus each track's own optimum.
+
+    python -m studies.season --tracks synthetic-3100,synthetic-power --weights 2,1 --out season-out
+    (or: winglap season --tracks ... [--weights ...] [--scheduler ADDR] [--ds M] [--json])
+
+Minimises the weighted mean lap time over the tracks (weights normalised to
+sum 1; projected trust-region Newton on the weighted multiplier gradients and
+reduced Hessians, one warm-started OCP solve per track per evaluation, the
+tracks in parallel: local processes, or a dask.distributed cluster with
+``--scheduler``).  Then optimises every track alone (``lap_optimal_newton``,
+in parallel too) and solves every track at every wing, so the summary says,
+per track, what the season wing costs against the track's own optimum and
+what the track's own wing would cost over the season.  Writes
+``history.json`` after every evaluation, ``season.json`` (the summary) and
+``season.png``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from winglap.aero import DEFAULT_LAP_MODEL, get_model
+from winglap.studies.season.engine import Season, SeasonError, parse_tracks
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def run_season(tracks, weights=None, out_dir: str | Path | None = "season-out", *, ds: float = 2.0,
+               model: str = DEFAULT_LAP_MODEL, scheduler=None, workers: int | None = None, serial: bool = False,
+               placement: str | None = None, max_evals: int = 25, single: bool = True, single_max_solves: int = 25, plot: bool = True,
+               progress: bool = True) -> dict:
+    """Run the study; returns the summary (also written to ``out_dir/season.json``).
+
+    ``tracks``: "T1,T2,..." or a list; ``weights``: "w1,w2,...", a list or None (equal);
+    ``scheduler``: dask scheduler address (or Client); ``serial``: no worker processes;
+    ``placement``: "dynamic" or "pinned" (see :mod:`ocp.season`; default dynamic for local
+    processes, pinned on dask).
+    ``single=False`` skips the single-track optima and the cross table.
+    """
+    t_start = time.perf_counter()
+    specs = parse_tracks(tracks)
+    model = get_model(model)
+    sp = model.space
+    out = Path(out_dir) if out_dir is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    hist_file = out / "history.json" if out is not None else None
+
+    def write_history(h) -> None:
+        if hist_file is not None:
+            tmp = hist_file.with_suffix(".tmp")
+            tmp.write_text(json.dumps(h.to_json()))
+            tmp.replace(hist_file)
+
+    backend = "serial" if serial else None
+    if serial and scheduler is not None:
+        raise SeasonError("--serial and --scheduler exclude each other")
+    with Season(specs, weights, ds=ds, model=model, backend=backend, scheduler=scheduler, n_workers=workers,
+                placement=placement, progress=progress) as season:
+        names, w = season.names, season.weights
+        res = season.optimise(sp.baseline, max_evals=max_evals, on_eval=write_history)
+        baseline_laps = np.asarray(res.history.track_laps[0], float)  # the first evaluation is the baseline
+        singles, cross = [], None
+        if single:
+            singles = season.single_track_optima(sp.baseline, max_solves=single_max_solves)
+            t0 = time.perf_counter()
+            cross = season.laps_at([o["theta"] for o in singles])  # (track's own wing, track)
+            log(f"  every track at every single-track wing: {time.perf_counter() - t0:.1f} s")
+        backend_info = season.backend.describe()
+        start_s = season.start_s
+
+    season_laps = np.array([res.track_laps[n] for n in names])
+    per_track = {}
+    for i, n in enumerate(names):
+        d = {"weight": float(w[i]), "lap_baseline": float(baseline_laps[i]), "lap_season_opt": float(season_laps[i])}
+        if single:
+            o = singles[i]
+            d.update({
+                "lap_single_opt": o["lap"],
+                "season_minus_single_s": float(season_laps[i] - o["lap"]),
+                "lap_single_opt_resolved": float(cross[i, i]),  # re-solved from the season optimum's solution
+                "weighted_lap_with_this_wing": float(cross[i] @ w),
+                "season_cost_of_this_wing_s": float(cross[i] @ w - res.lap),
+                "theta_single_opt": sp.to_dict(o["theta"]),
+                "wing_single_opt": model.summary(o["theta"]),
+                "dz_season_minus_single": dict(zip(sp.names, (sp.normalise(res.theta) - sp.normalise(o["theta"])).tolist())),
+                "single_n_solves": o["n_solves"], "single_message": o["message"], "single_wall_s": o["wall_s"],
+            })
+        per_track[n] = d
+    n_solves = res.n_solves + (sum(o["n_solves"] for o in singles) + cross.size if single else 0)
+    summary = {
+        "tracks": names, "weights": w.tolist(),
+        "weights_given": None if weights is None else (weights if isinstance(weights, str) else list(map(float, weights))),
+        "lap_weighted": res.lap, "lap_weighted_baseline": float(baseline_laps @ w),
+        "theta_opt": sp.to_dict(res.theta), "wing_opt": model.summary(res.theta),
+        "laps": {n: float(v) for n, v in zip(names, season_laps)},
+        "per_track": per_track,
+        "findings": findings(names, w, res.lap, season_laps, singles, cross, baseline_laps) if single else [],
+        "n_solves": n_solves, "n_evals": res.n_evals, "message": res.message,
+        "ds": ds, "aero_model": model.name, "backend": backend_info,
+        "wall_season_s": res.wall_s, "worker_start_s": start_s, "wall_time_total_s": time.perf_counter() - t_start,
+    }
+    if single:
+        summary["cross_laps"] = {"rows": [f"{n} wing" for n in names], "columns": names, "laps": cross.tolist()}
+    files = {}
+    if out is not None:
+        files["history"] = str(hist_file)
+        if plot:
+            files["plot"] = str(plot_season(summary, res.history, out / "season.png"))
+        files["summary"] = str(out / "season.json")
+        summary["files"] = files
+        (out / "season.json").write_text(json.dumps(summary, indent=2, default=float))
+    return summary
+
+
+def findings(names, w, lap_season, season_laps, singles, cross, baseline_laps) -> list[str]:
+    """Plain statements of what the run measured (signs and sizes as found)."""
+    out = [f"season wing: weighted lap {lap_season:.3f} s, {lap_season - baseline_laps @ w:+.3f} s against the "
+           f"baseline wing"]
+    for i, n in enumerate(names):
+        d = season_laps[i] - singles[i]["lap"]
+        out.append(f"{n}: the season wing is {d:+.3f} s per lap against this track's own optimum "
+                   f"({season_laps[i]:.3f} vs {singles[i]['lap']:.3f} s)")
+    for i, n in enumerate(names):
+        c = cross[i] @ w - lap_season
+        out.append(f"{n}'s own wing over the season: weighted lap {cross[i] @ w:.3f} s, {c:+.3f} s against "
+                   f"the season wing")
+    slower = [f"{n} ({season_laps[i] - baseline_laps[i]:+.3f} s)" for i, n in enumerate(names)
+              if season_laps[i] > baseline_laps[i]]
+    if slower:
+        out.append("the season wing is slower than the baseline wing on " + ", ".join(slower)
+                   + ": the compromise gives these tracks up for the others")
+    worst = [n for i, n in enumerate(names) if season_laps[i] < singles[i]["lap"] - 1e-4]
+    if worst:
+        out.append("on " + ", ".join(worst) + " the season wing beats the single-track run: that run stopped "
+                   "at a worse local optimum or at its solve budget")
+    beaten = [n for i, n in enumerate(names) if cross[i] @ w < lap_season - 1e-4]
+    if beaten:
+        out.append("the wing of " + ", ".join(beaten) + " gives a lower weighted lap than the season optimum: the "
+                   "season run did not converge to the best local optimum (raise --max-evals)")
+    return out
+
+
+def plot_season(summary: dict, history, path) -> Path:
+    """Weighted-lap descent, per-track cost of the season wing, and the wings in the design box."""
+    from matplotlib.figure import Figure
+
+    from winglap.aero import REAR_WING
+    from winglap.studies.wedge.plots import _save
+
+    names = summary["tracks"]
+    fig = Figure(figsize=(14, 8), layout="constrained")
+    ax = fig.subplot_mosaic([["hist", "design"], ["cost", "design"]], width_ratios=[1, 1.2])
+    a = ax["hist"]
+    lap = np.array([np.nan if v is None else v for v in np.asarray(history.lap, dtype=object)], float)
+    acc = np.asarray(history.accepted, bool)
+    it = np.arange(1, lap.size + 1)
+    a.plot(it[acc], lap[acc], "o-", color="C0", label="accepted")
+    a.plot(it[~acc], lap[~acc], "x", color="C3", label="rejected trial")
+    a.set(xlabel="season evaluation (one solve per track)", ylabel="weighted mean lap [s]",
+          title="season objective")
+    a.legend()
+    a = ax["cost"]
+    pt = summary["per_track"]
+    x = np.arange(len(names))
+    if summary.get("cross_laps"):
+        a.bar(x - 0.2, [pt[n]["season_minus_single_s"] for n in names], 0.4, color="C0",
+              label="season wing vs track's own optimum (that track)")
+        a.bar(x + 0.2, [pt[n]["season_cost_of_this_wing_s"] for n in names], 0.4, color="C1",
+              label="track's own wing vs season wing (weighted season lap)")
+        a.legend(fontsize=8, loc="best")
+    a.axhline(0, color="0.4", lw=0.8)
+    a.set_xticks(x, names, rotation=15)
+    a.set(ylabel="lap-time difference [s]", title="cost of one wing for all tracks")
+    a = ax["design"]
+    y = np.arange(len(REAR_WING.names))
+    a.plot(REAR_WING.normalise([summary["theta_opt"][k] for k in REAR_WING.names]), y, "o-", color="k", lw=2,
+           label="season", zorder=5)
+    for j, n in enumerate(names):
+        if "theta_single_opt" in pt[n]:
+            a.plot(REAR_WING.normalise([pt[n]["theta_single_opt"][k] for k in REAR_WING.names]), y, "s--",
+                   color=f"C{j}", alpha=0.7, label=f"{n} alone")
+    a.set_yticks(y, [f"{n} [{u}]" for n, u in zip(REAR_WING.names, REAR_WING.units)])
+    a.set(xlim=(-0.03, 1.03), xlabel="normalised design (0 = lower bound, 1 = upper bound)", title="the wings")
+    a.invert_yaxis()
+    a.legend(fontsize=8, loc="lower right")
+    fig.suptitle(f"season wing: {', '.join(f'{n} x{w:.2f}' for n, w in zip(names, summary['weights']))}")
+    return _save(fig, path)
+
+
+def table(summary: dict) -> str:
+    """Per track: the season wing against the track's own optimum."""
+    names = summary["tracks"]
+    pt = summary["per_track"]
+    rows = [f"season of {len(names)} tracks (aero {summary['aero_model']}, ds {summary['ds']} m, "
+            f"{summary['backend']['backend']}): weighted mean lap {summary['lap_weighted']:.3f} s "
+            f"(baseline wing {summary['lap_weighted_baseline']:.3f} s)"]
+    has_single = bool(summary.get("cross_laps"))
+    head = f"{'track':22s}{'weight':>8s}{'baseline':>11s}{'season':>11s}"
+    if has_single:
+        head += f"{'own opt':>11s}{'season-own':>12s}{'own wing, season':>18s}"
+    rows.append(head)
+    for n in names:
+        d = pt[n]
+        r = f"{n:22s}{d['weight']:8.3f}{d['lap_baseline']:11.3f}{d['lap_season_opt']:11.3f}"
+        if has_single:
+            r += f"{d['lap_single_opt']:11.3f}{d['season_minus_single_s']:+12.3f}{d['weighted_lap_with_this_wing']:18.3f}"
+        rows.append(r)
+    wing = summary["wing_opt"]
+    rows.append(f"season wing: CLA {wing['CLA']:.4f} m^2, CDA {wing['CDA']:.5f} m^2, L/D {wing['L_over_D']:.2f}"
+                + "".join(f"; {n} alone: CLA {pt[n]['wing_single_opt']['CLA']:.4f}, L/D "
+                          f"{pt[n]['wing_single_opt']['L_over_D']:.2f}" for n in names if has_single))
+    from winglap.aero import REAR_WING
+
+    rows.append(f"{'design':30s}{'season':>11s}" + "".join(f"{n[:12]:>13s}" for n in names if has_single))
+    for k, u in zip(REAR_WING.names, REAR_WING.units):
+        rows.append(f"{k + ' [' + u + ']':30s}{summary['theta_opt'][k]:11.4g}"
+                    + "".join(f"{pt[n]['theta_single_opt'][k]:13.4g}" for n in names if has_single))
+    rows.extend(summary["findings"])
+    rows.append(f"{summary['n_solves']} OCP solves, {summary['wall_time_total_s']:.1f} s "
+                f"({summary['message']})" + (f"; files: {', '.join(summary['files'].values())}"
+                                            if summary.get("files") else ""))
+    return "\n".join(rows)
+
+
+def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The ``season`` options (shared by ``winglap season`` and ``python -m studies.season``); no --json."""
+    ap.add_argument("--tracks", required=True, metavar="T1,T2,...",
+                    help="comma-separated bundled track names or CSV paths")
+    ap.add_argument("--weights", default=None, metavar="w1,w2,...",
+                    help="one weight >= 0 per track (normalised to sum 1; default equal)")
+    ap.add_argument("--scheduler", default=None, metavar="ADDR",
+                    help="dask.distributed scheduler address (default: local worker processes)")
+    ap.add_argument("--ds", type=float, default=2.0, help="grid step [m] (default 2.0)")
+    ap.add_argument("--aero", default=DEFAULT_LAP_MODEL)
+    ap.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPUs, <= tracks)")
+    ap.add_argument("--serial", action="store_true", help="no worker processes: the tracks one after the other")
+    ap.add_argument("--placement", choices=["dynamic", "pinned"], default=None,
+                    help="tracks to workers: any free worker, longest first (default for local processes) "
+                         "or each track on one worker (default on dask)")
+    ap.add_argument("--max-evals", type=int, default=25, help="season evaluations at most (one solve per track each)")
+    ap.add_argument("--no-single", action="store_true", help="skip the single-track optima and the cross table")
+    ap.add_argument("--out", default="season-out", metavar="DIR")
+    return ap
+
+
+def run_from_args(args) -> dict:
+    return run_season(args.tracks, args.weights, args.out, ds=args.ds, model=args.aero, scheduler=args.scheduler,
+                      workers=args.workers, serial=args.serial, placement=args.placement, max_evals=args.max_evals,
+                      single=not args.no_single, single_max_solves=args.max_evals)
+
+
+def main(argv=None) -> int:
+    ap = add_arguments(argparse.ArgumentParser(description=__doc__.splitlines()[0]))
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    try:
+        s = run_from_args(a)
+    except (ValueError, OSError, RuntimeError) as exc:
+        print(f"season: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 1
+    print(json.dumps(s, default=float) if a.json else table(s))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

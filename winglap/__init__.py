@@ -1,0 +1,41 @@
+"""winglap: the rear wing that makes a race car fastest around a lap.
+
+The lap is a minimum-time optimal-control problem over arc length with the
+wing design as NLP parameters; the design gradient comes from the multipliers
+of one solve.  The names below are imported on first use::
+
+    from winglap import LapOCP, REAR_WING
+    res = LapOCP("synthetic-3100", ds=2.0).solve(REAR_WING.baseline)
+    print(res.lap_time, res.dT_dtheta)
+
+Subpackages: ``tracks`` (circuits), ``aero`` (design space, wing models),
+``ocp`` (the lap OCP), ``studies`` (design studies), ``cli`` (the command).
+"""
+from winglap._lazy import exports
+
+try:
+    from importlib.metadata import PackageNotFoundError, version
+
+    __version__ = version("winglap")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree that is not installed
+    __version__ = "unknown"
+
+_EXPORTS = {
+    "LapOCP": ".ocp.solver.lap",
+    "IpoptSettings": ".ocp.solver.lap",
+    "SolveError": ".ocp.solver.lap",
+    "solve_lap": ".ocp.solver.lap",
+    "LapResult": ".ocp.solver.results",
+    "CarParams": ".ocp.car.params",
+    "default_car": ".ocp.car.params",
+    "load_car": ".ocp.car.params",
+    "Track": ".tracks",
+    "TrackError": ".tracks",
+    "load_track": ".tracks",
+    "REAR_WING": ".aero",
+    "DesignError": ".aero",
+    "get_model": ".aero",
+    "model_names": ".aero",
+}
+__all__ = sorted(_EXPORTS) + ["__version__"]
+__getattr__, __dir__ = exports(__name__, _EXPORTS)

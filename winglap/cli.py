@@ -1,0 +1,279 @@
+"""The ``winglap`` command line (SPEC section 10).
+
+Every command prints a human-readable summary, or with ``--json`` one JSON
+object on stdout (progress and logs go to stderr).  Errors exit non-zero with
+a one-line message on stderr naming what was wrong.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+
+class CLIError(Exception):
+    """An error to report as one line on stderr."""
+
+
+DESIGN_HELP = "'baseline', a JSON file {name: value}, or name=value overrides of the baseline"
+TRACK_HELP = "bundled name, TUMFTM name or CSV path"
+
+
+def _emit(args, obj: dict, human: Callable[[dict], str]) -> None:
+    if getattr(args, "json", False):
+        print(json.dumps(obj, default=_json_default))
+    else:
+        print(human(obj))
+
+
+def _json_default(o: Any):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+# -- aero ---------------------------------------------------------------
+def cmd_aero(args) -> None:
+    from winglap.aero import get_model
+
+    model = get_model(args.model)
+    theta = model.space.parse(args.design)
+    s = model.summary(theta)
+    _emit(args, s, lambda d: (
+        f"wing aero ({d['model']}): CLA = {d['CLA']:.4f} m^2, CDA = {d['CDA']:.6f} m^2, "
+        f"x_CoP = {d['x_CoP']:.4f}, L/D = {d['L_over_D']:.2f}"
+    ))
+
+
+# -- tracks -------------------------------------------------------------
+def cmd_track_list(args) -> None:
+    from winglap.tracks import bundled_names, tumftm_names
+
+    obj = {"bundled": bundled_names(), "downloadable": tumftm_names()}
+    _emit(args, obj, lambda d: "bundled tracks:\n  " + "\n  ".join(d["bundled"])
+          + "\ndownloadable on request (TUMFTM racetrack-database):\n  " + ", ".join(d["downloadable"])
+          + "\nor give a path to a CSV file '# x_m,y_m,w_tr_right_m,w_tr_left_m'")
+
+
+def cmd_track_show(args) -> None:
+    from winglap.tracks import load_track
+
+    tr = load_track(args.track)
+    obj = {
+        "name": tr.name,
+        "length_m": tr.length,
+        "closure_error_m": tr.closure_error_m,
+        "min_radius_m": tr.min_radius_m,
+        "n_points": tr.n_points,
+    }
+    _emit(args, obj, lambda d: (
+        f"track {d['name']}: length {d['length_m']:.2f} m, {d['n_points']} points, "
+        f"closure error {d['closure_error_m']:.2e} m, tightest radius {d['min_radius_m']:.1f} m"
+    ))
+
+
+# -- solve ----------------------------------------------------------------
+def cmd_solve(args) -> None:
+    from pathlib import Path
+
+    from winglap.aero import get_model
+    from winglap.tracks import load_track
+
+    from winglap.studies.lap_plots import plot_all
+    from winglap.ocp.solver.lap import LapOCP
+
+    model = get_model(args.aero)
+    theta = model.space.parse(args.design)
+    track = load_track(args.track)
+    log(f"winglap solve: {track.name} ({track.length:.0f} m), ds = {args.ds} m, aero {model.name}")
+    t0 = time.perf_counter()
+    if args.fallback and not args.compiled:
+        raise CLIError("--fallback only applies with --compiled")
+    if args.compiled:
+        from winglap.ocp.solver.compiled import compiled_ocp
+
+        ocp = compiled_ocp(track, ds=args.ds, model=model, fallback=args.fallback)
+        if ocp.compiled:
+            lib = ocp.library
+            log(f"compiled NLP: {lib.path} "
+                f"({'cached' if lib.cached else f'built in {lib.generate_s + lib.compile_s:.1f} s'})")
+    else:
+        ocp = LapOCP(track, ds=args.ds, model=model)
+    res = ocp.solve(theta)
+    res.solve_wall_s = time.perf_counter() - t0  # build + solve, as SPEC 10 asks
+    obj = res.summary()
+    obj["compiled"] = bool(getattr(ocp, "compiled", False))
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        res.save(out / "lap.npz")
+        (out / "lap.json").write_text(json.dumps(obj, indent=2, default=_json_default))
+        plots = plot_all(res, track, out)
+        obj["files"] = {"result": str(out / "lap.npz"), **{k: str(v) for k, v in plots.items()}}
+        log(f"wrote {out}/lap.npz, lap.json and {len(plots)} plots")
+    _emit(args, obj, _solve_text)
+
+
+def _solve_text(d: dict) -> str:
+    lines = [
+        f"{d['track']}: lap time {d['lap_time_s']:.3f} s  (aero {d['aero_model']}, ds {d['ds_m']:.2f} m, "
+        f"{d['n_nodes']} nodes)",
+        f"Ipopt {d['status']} in {d['iterations']} iterations"
+        + (f" ({d['cold_attempts']} cold guesses {'raced on two cores' if d.get('cold_raced') else 'tried'})"
+           if d.get("cold_attempts", 1) > 1 else "")
+        + f", {d['solve_wall_s']:.2f} s wall; "
+        f"top speed {d['v_max_kmh']:.1f} km/h",
+        f"car CLA {d['car_aero']['CLA']:.3f} m^2, CDA {d['car_aero']['CDA']:.3f} m^2, "
+        f"front balance {d['car_aero']['beta_f']:.4f}",
+        "design gradient dT/dtheta (from the NLP multipliers):",
+    ]
+    from winglap.aero import REAR_WING
+
+    units = dict(zip(REAR_WING.names, REAR_WING.units))
+    for name, g in d["dT_dtheta"].items():
+        lines.append(f"  {name:28s} {g:+.6f} s/{units.get(name, 'unit')}   (at {d['design'][name]:g})")
+    if "files" in d:
+        lines.append("files: " + ", ".join(d["files"].values()))
+    return "\n".join(lines)
+
+
+# -- wedge ----------------------------------------------------------------
+def cmd_wedge(args) -> None:
+    from winglap.studies.wedge.study import run_wedge, table
+
+    s = run_wedge(args.track, args.out, ds=args.ds, model=args.aero, max_solves=args.max_solves,
+                  resume=args.resume, animation=not args.no_animation)
+    _emit(args, s, table)
+
+
+# -- shoot ----------------------------------------------------------------
+def cmd_shoot(args) -> None:
+    from winglap.ocp.shooting.simulator import shoot_summary
+
+    log(f"winglap shoot: {args.track}, JAX forward shooting (first call traces and compiles)")
+    d = shoot_summary(args.track, args.design, reference=args.reference, model=args.aero)
+    _emit(args, d, lambda d: "\n".join(
+        [f"shooting lap time {d['lap_time_s']:.3f} s (compile {d['compile_s']:.1f} s, run {d['run_s']:.2f} s)",
+         "jax.grad of the shooting lap time:"]
+        + [f"  {k:28s} {v:+.6f} s/unit" for k, v in d["dT_dtheta"].items()]))
+
+
+# -- season ---------------------------------------------------------------
+def cmd_season(args) -> None:
+    from winglap.studies.season.study import run_from_args, table
+
+    _emit(args, run_from_args(args), table)
+
+
+# -- export-c -------------------------------------------------------------
+def cmd_export_c(args) -> None:
+    from winglap.ocp.export_c.codegen import export_c, export_summary, export_text
+
+    models = [m.strip() for m in args.models.split(",") if m.strip()]
+    written = export_c(args.out, track=args.track, ds=args.ds, models=models, nlp_model=args.aero,
+                       nlp=not args.no_nlp)
+    _emit(args, export_summary(written), export_text)
+
+
+# -- parser ---------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    from winglap.aero import DEFAULT_LAP_MODEL, model_names
+
+    p = argparse.ArgumentParser(prog="winglap", description="Lap-time-optimal rear-wing design.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def common(sp):
+        sp.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+    a = sub.add_parser("aero", help="wing aero of a design")
+    a.add_argument("--design", nargs="+", default=None, metavar="D", help=DESIGN_HELP)
+    a.add_argument("--model", default=DEFAULT_LAP_MODEL,
+                   help=f"aero model: {', '.join(model_names())}, or external:module:function[:jacobian]")
+    common(a)
+    a.set_defaults(func=cmd_aero)
+
+    t = sub.add_parser("track", help="bundled and imported tracks")
+    tsub = t.add_subparsers(dest="track_command", required=True)
+    tl = tsub.add_parser("list", help="bundled track names")
+    common(tl)
+    tl.set_defaults(func=cmd_track_list)
+    ts = tsub.add_parser("show", help="facts about one track")
+    ts.add_argument("track", metavar="T", help=TRACK_HELP)
+    common(ts)
+    ts.set_defaults(func=cmd_track_show)
+    so = sub.add_parser("solve", help="minimum-time lap at one design, with dT/dtheta")
+    so.add_argument("--track", required=True, metavar="T", help=TRACK_HELP)
+    so.add_argument("--design", nargs="+", default=None, metavar="D", help=DESIGN_HELP)
+    so.add_argument("--ds", type=float, default=2.0, help="grid step [m] (default 2.0)")
+    so.add_argument("--aero", default=DEFAULT_LAP_MODEL,
+                    help=f"aero model: {', '.join(model_names())}, or external:module:function[:jacobian] "
+                         "(your Python wing solver, docs/external_solver.md)")
+    so.add_argument("--out", default=None, metavar="DIR", help="write lap.npz, lap.json and plots here")
+    common(so)
+    so.add_argument("--compiled", action="store_true",
+                    help="solve with the NLP compiled to C ($CC, default gcc; cached)")
+    so.add_argument("--fallback", action="store_true",
+                    help="with --compiled: if the C compiler is missing or fails, solve uncompiled")
+    so.set_defaults(func=cmd_solve)
+    sh = sub.add_parser("shoot", help="JAX forward-shooting lap time and its jax.grad")
+    sh.add_argument("--track", required=True, metavar="T", help=TRACK_HELP)
+    sh.add_argument("--design", nargs="+", default=None, metavar="D", help=DESIGN_HELP)
+    sh.add_argument("--aero", default=DEFAULT_LAP_MODEL,
+                    help=f"aero model: {', '.join(model_names())} (default {DEFAULT_LAP_MODEL})")
+    sh.add_argument("--reference", default="centre", help="reference line of the driver (default centre)")
+    common(sh)
+    sh.set_defaults(func=cmd_shoot)
+    from winglap.studies.season.study import add_arguments as season_arguments
+
+    se = season_arguments(sub.add_parser("season", help="one wing for several tracks (weighted lap times)"))
+    common(se)
+    se.set_defaults(func=cmd_season)
+    ex = sub.add_parser("export-c", help="write the aero models, dynamics and lap NLP as self-contained C")
+    ex.add_argument("--out", required=True, metavar="DIR")
+    ex.add_argument("--track", default="synthetic-3100", metavar="T")
+    ex.add_argument("--ds", type=float, default=2.0)
+    ex.add_argument("--aero", default=DEFAULT_LAP_MODEL, help="aero model of the exported NLP")
+    ex.add_argument("--models", default="seed,seed-incar", help="comma-separated aero models to export")
+    ex.add_argument("--no-nlp", action="store_true")
+    common(ex)
+    ex.set_defaults(func=cmd_export_c)
+    we = sub.add_parser("wedge", help="L/D-max wing versus lap-time-optimal wing")
+    we.add_argument("--track", required=True, metavar="T")
+    we.add_argument("--out", default="wedge-out", metavar="DIR")
+    we.add_argument("--ds", type=float, default=2.0, help="grid step [m] (default 2.0)")
+    we.add_argument("--aero", default=DEFAULT_LAP_MODEL)
+    we.add_argument("--max-solves", type=int, default=25, help="outer-loop OCP solves at most")
+    we.add_argument("--resume", action="store_true", help="continue from DIR/history.json")
+    we.add_argument("--no-animation", action="store_true")
+    common(we)
+    we.set_defaults(func=cmd_wedge)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        args.func(args)
+    except KeyboardInterrupt:
+        print("winglap: interrupted", file=sys.stderr)
+        return 130
+    except (CLIError, ValueError, OSError, RuntimeError) as exc:
+        msg = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"winglap {args.command}: error: {msg}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
