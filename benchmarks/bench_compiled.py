@@ -70,7 +70,7 @@ def main(argv=None):
 
         # -- the same Function objects, uncompiled ----------------------------------------
         lap = LapOCP(track, ds=a.ds)
-        funs = {cf.name: cf.fun for cf in nlp_cfunctions(lap.tr, lap._derivs)}
+        funs = {cf.name: cf.fun for cf in nlp_cfunctions(lap.tr, lap.derivatives)}
         vm_opts = dict(lap._opts)
         vm_opts.update(grad_f=funs["lap_grad_f"], jac_g=funs["lap_jac_g"], hess_lag=funs["lap_hess_lag"])
         vm = ca.nlpsol("lap_vm", "ipopt", funs["lap_fg"], vm_opts)

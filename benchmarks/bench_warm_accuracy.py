@@ -41,7 +41,7 @@ def main(argv=None):
     tight = LapOCP(track, ds=a.ds, ipopt=IpoptSettings(tol=1e-12, acceptable_tol=1e-12))
     base = ocp.space.baseline.copy()
     ocp.solve(base)
-    start = ocp._last  # the baseline solution every warm re-solve starts from
+    start = ocp.last_solution  # the baseline solution every warm re-solve starts from
     print(f"{a.track} ds={a.ds:g}: each change solved cold, warm from the baseline, and at tol 1e-12 (ref)")
     print(f"{'change':22s} {'cold: it, |T-Tref| s, grad err':>34s} {'warm: it, |T-Tref| s, grad err':>34s} "
           f"{'|T_warm-T_cold| s':>18s}")

@@ -51,7 +51,7 @@ def run_track(name: str, ds: float) -> dict:
     track = _track(name)
     ocp = LapOCP(track, ds=ds, ipopt=IpoptSettings(race=False))
     base_res = ocp.solve()
-    base = ocp._last
+    base = ocp.last_solution
     default_flips = ocp.ipopt.tangent_max_flips
     print(f"{name} ds={ds:g}: {ocp.tr.N} nodes, cold {base_res.iterations} it, lap {base_res.lap_time:.3f} s; "
           f"iterations and wall per warm start ({' | '.join(MODES)})", flush=True)
@@ -64,7 +64,7 @@ def run_track(name: str, ds: float) -> dict:
             for mode in MODES:
                 ocp.ipopt.warm_tangent = mode != "plain"
                 ocp.ipopt.tangent_max_flips = 10 ** 9 if mode == "tangent" else default_flips
-                ocp._sensitivity().tangent_at(base.x, base.p, base.lam_g, base.lam_x)  # as after the base solve
+                ocp.sensitivity().tangent_at(base.x, base.p, base.lam_g, base.lam_x)  # as after the base solve
                 t0 = time.perf_counter()
                 r = ocp.solve(th, warm=base)
                 wall = time.perf_counter() - t0
@@ -91,7 +91,7 @@ def random_steps(n_each: int = 8, seed: int = 7):
         ocp.solve()
         colds.append(time.perf_counter() - t0)
     cold = statistics.median(colds)
-    base = ocp._last
+    base = ocp.last_solution
     span = ocp.space.high - ocp.space.low
     rng = np.random.default_rng(seed)
     print(f"synthetic-3100 ds=2, one-process cold solve (without the build) median {cold:.2f} s; warm re-solves "
@@ -102,7 +102,7 @@ def random_steps(n_each: int = 8, seed: int = 7):
         for _ in range(n_each):
             d = rng.standard_normal(span.size)
             th = np.clip(ocp.space.baseline + frac * d / np.linalg.norm(d) * span, ocp.space.low, ocp.space.high)
-            ocp._sensitivity().tangent_at(base.x, base.p, base.lam_g, base.lam_x)  # as after the base solve
+            ocp.sensitivity().tangent_at(base.x, base.p, base.lam_g, base.lam_x)  # as after the base solve
             t0 = time.perf_counter()
             r = ocp.solve(th, warm=base)
             walls.append(time.perf_counter() - t0)

@@ -246,7 +246,7 @@ def lap_optimal_trust_region(ocp: LapOCP, theta0=None, *, radius: float = 0.25, 
                 raise
             n_lap += 1
             res = lap_ocp.solve(a)  # cold retry; a second failure propagates
-        return res.lap_time, res.dT_dtheta, lap_ocp._last, res.dJ_dtheta
+        return res.lap_time, res.dT_dtheta, lap_ocp.last_solution, res.dJ_dtheta
 
     def theta_of(z):
         return sp.denormalise(np.clip(z, 0.0, 1.0))

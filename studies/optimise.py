@@ -124,7 +124,7 @@ def lap_optimal_outer(ocp: LapOCP, theta0=None, *, max_solves: int = 40, gtol: f
             return cache[key]
         theta = sp.denormalise(np.clip(z, 0.0, 1.0))
         try:
-            res = ocp.solve(theta, warm=len(hist) > 0 and ocp._last is not None)
+            res = ocp.solve(theta, warm=len(hist) > 0 and ocp.last_solution is not None)
         except SolveError:
             res = ocp.solve(theta)  # cold retry; a second failure propagates
         hist.append(res, ocp.model, t0)
@@ -190,7 +190,7 @@ def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: 
             res = ocp.solve(theta, warm=accepted["warm"]) if accepted["warm"] is not None else ocp.solve(theta)
         except SolveError:
             res = ocp.solve(theta)
-        res._warm = ocp._last
+        res._warm = ocp.last_solution
         H = ocp.design_hessian() * np.outer(D, D)
         hist.append(res, ocp.model, t0)
         if on_solve is not None:

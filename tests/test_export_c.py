@@ -178,7 +178,7 @@ def test_nlp_export_builds_and_matches_python(tmp_path, s3100, small_ocp):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     lib = str(tmp_path / "libwinglap_lap.so")
     ocp = small_ocp
-    d = ocp._derivs
+    d = ocp.derivatives
     rng = np.random.default_rng(1)
     x = ocp.initial_guess(ocp.space.baseline) * (1 + 0.01 * rng.standard_normal(ocp.tr.nx))
     p = ocp.space.baseline * (1 + 0.01 * rng.standard_normal(15))

@@ -80,7 +80,7 @@ def _fd_check(ocp, base, names, rel=1e-4):
     its range while twist, which enters only as AoA + twist/2, agreed).  So two steps are
     tried, 1e-3 and 2e-4 of the range; a wrong gradient fails both.
     """
-    warm = ocp._last
+    warm = ocp.last_solution
     g = base.dT_dtheta
     rng = REAR_WING.high - REAR_WING.low
     for name in names:
@@ -115,8 +115,8 @@ def test_node_ordered_kkt_solve_equals_superlu_on_the_matrix(coarse):
     from winglap.ocp.sensitivity.gradient import RegularisationSensitivity
 
     ocp, r = coarse
-    last = ocp._last
-    sens = RegularisationSensitivity(ocp.tr, ocp._derivs)
+    last = ocp.last_solution
+    sens = RegularisationSensitivity(ocp.tr, ocp.derivatives)
     args = (last.x, r.design, last.lam_g, last.lam_x)
     K = sens.kkt_matrix(*args)
     fast, ref = sens._kkt(*args), spla.splu(K)
@@ -140,7 +140,7 @@ def test_own_lam_p_equals_the_lagrangian_gradient_in_p(coarse):
     assert ocp.own_lam_p and r.iterations >= 1
     for o in (ocp._opts, ocp._opts_serial):
         assert o["calc_lam_p"] is False and o["no_nlp_grad"] is True
-    nlp, last = ocp.tr.nlp, ocp._last
+    nlp, last = ocp.tr.nlp, ocp.last_solution
     lam = ca.MX.sym("lam_g", nlp["g"].shape[0])
     Lp = ca.Function("Lp", [nlp["x"], nlp["p"], lam], [ca.gradient(nlp["f"] + ca.dot(lam, nlp["g"]), nlp["p"])])
     ref = np.array(Lp(last.x, r.design, last.lam_g)).ravel() * ocp.tr.T_ref
@@ -198,10 +198,10 @@ def test_tangent_predictor_is_second_order_accurate(s3100):
     step (~4x per halving; measured 4.3-4.4x) where the old point's falls linearly (2x)."""
     ocp = LapOCP(s3100, ds=4.0, ipopt=IpoptSettings(tol=1e-10, race=False))
     base = ocp.solve()
-    last = ocp._last
+    last = ocp.last_solution
     ref = LapOCP(s3100, ds=4.0, ipopt=IpoptSettings(tol=1e-10, race=False, warm_tangent=False))
     ref.solve()
-    ref_base = ref._last
+    ref_base = ref.last_solution
 
     def err(a, b):
         return float(np.abs(a - b).max())
@@ -214,7 +214,7 @@ def test_tangent_predictor_is_second_order_accurate(s3100):
             start, flips = ocp._predict(last, th)
             assert flips <= 1
             ref.solve(th, warm=ref_base)
-            new = ref._last
+            new = ref.last_solution
             e_pred = (err(start.x, new.x), err(start.lam_g, new.lam_g), err(start.lam_x, new.lam_x))
             e_old = (err(last.x, new.x), err(last.lam_g, new.lam_g), err(last.lam_x, new.lam_x))
             assert all(a < 0.05 * b for a, b in zip(e_pred, e_old)), (name, step, e_pred, e_old)
@@ -238,7 +238,7 @@ def test_warm_start_from_the_tangent_equals_a_cold_solve(s3100):
     # the start is a function of the Warm and the design alone: the factorisation the last
     # gradient left, or one made again for an older solution (a copy, as a season ships it)
     ocp.solve()
-    base = ocp._last
+    base = ocp.last_solution
     w1 = ocp.solve(th, warm=base)
     ocp.solve(th)
     w2 = ocp.solve(th, warm=copy.deepcopy(base))
@@ -410,7 +410,7 @@ def test_mesh_convergence(s3100):
 def test_parameter_derivatives_equal_casadi_ad(coarse):
     ocp, r = coarse
     tr = ocp.tr
-    x, p, lg = ocp._last.x, r.design, ocp._last.lam_g
+    x, p, lg = ocp.last_solution.x, r.design, ocp.last_solution.lam_g
     w, P = tr.nlp["x"], tr.nlp["p"]
     lam = ca.MX.sym("lam", tr.nlp["g"].shape[0])
     L = tr.nlp["f"] + ca.dot(lam, tr.nlp["g"])

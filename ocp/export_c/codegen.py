@@ -712,7 +712,7 @@ def export_c(out_dir: str | Path, track="synthetic-3100", ds: float = 2.0,
         ocp = LapOCP(trk, ds, nlp_model, car, aero_route="symbolic")  # theta (15) as the parameters
         if not ocp.hand_derivatives:
             raise ValueError(f"export_c: the NLP export needs a symbolic aero model, got {ocp.model.name!r}")
-        info = nlp_sources(ocp.tr, ocp._derivs, out, space=ocp.space,
+        info = nlp_sources(ocp.tr, ocp.derivatives, out, space=ocp.space,
                            title=f" of {trk.name} ({trk.length:.1f} m, ds {ds:g} m), aero {ocp.model.name}")
         written.update(lap_c=info["c"], lap_cs_h=info["h"])
         _nlp_data(ocp, out, written, info)

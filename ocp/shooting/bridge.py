@@ -112,7 +112,7 @@ class _OCPEvaluator:
         theta = np.asarray(theta, dtype=np.float64)
         key = theta.tobytes()
         if key not in self.cache:
-            warm = self.warm_start and self.ocp._last is not None
+            warm = self.warm_start and self.ocp.last_solution is not None
             res = self.ocp.solve(theta, warm=True if warm else None)
             self.n_solves += 1
             self.last = res

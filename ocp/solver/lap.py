@@ -187,6 +187,22 @@ class LapOCP:
         self._last: Warm | None = None
         self.build_s = time.perf_counter() - t0
 
+    # -- what collaborators read -------------------------------------------
+    @property
+    def last_solution(self) -> Warm | None:
+        """The primal-dual point of the last successful solve (a :class:`Warm`), or None."""
+        return self._last
+
+    @property
+    def derivatives(self) -> dict:
+        """The NLP's derivative functions, evaluated in one thread (``grad_f``, ``jac_g``,
+        ``hess_lag``, ...): what the gradient uses and what the C export generates."""
+        return self._derivs
+
+    def sensitivity(self) -> RegularisationSensitivity:
+        """The adjoint machinery of the design gradient and Hessian, built on first use."""
+        return self._sensitivity()
+
     # -- initial guess ----------------------------------------------------
     def initial_guess(self, theta: np.ndarray, friction_margin: float = 0.9) -> np.ndarray:
         """Quasi-steady speed on the centre line with consistent yaw rate, steer and force.

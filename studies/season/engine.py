@@ -267,7 +267,7 @@ class TrackEvaluator:
             return TrackEval(self.name, tag, False, float("inf"), np.full(n, np.nan), None, cold_retry=retry,
                              wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - c0, error=err,
                              pid=os.getpid()), None
-        sol = self.ocp._last
+        sol = self.ocp.last_solution
         H = self.ocp.design_hessian() if hessian else None
         return TrackEval(self.name, tag, True, res.lap_time, np.asarray(res.dT_dtheta, float).copy(), H,
                          objective=res.objective, iterations=res.iterations, status=res.status,
