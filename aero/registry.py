@@ -5,9 +5,8 @@ import importlib
 from typing import Callable
 
 from .base import AeroModel
+from .defaults import DEFAULT_LAP_MODEL
 from .surrogate import K_D_INCAR, K_L_INCAR, WingAero, seed_wing
-
-DEFAULT_LAP_MODEL = "seed-incar"
 
 
 class SeedModel(AeroModel):

@@ -1,60 +1,27 @@
-"""Closed race circuits as curvature kappa(s) with left/right half-widths (SPEC section 6).
+"""Closed race circuits as curvature kappa(s) with left/right half-widths.
 
 Sources: bundled synthetic circuits (:func:`bundled_names`), centre-line CSV
 files (:func:`import_csv`) and the TUMFTM racetrack-database, downloaded on
 request and cached (:func:`fetch_tumftm`). :func:`load_track` accepts any of them.
 """
+from winglap._lazy import exports
 
-from __future__ import annotations
-
-import dataclasses
-import os
-from pathlib import Path
-
-from .builder import Arc, Clothoid, Straight, build, corner
-from .csv_import import DEFAULT_DS_M, DEFAULT_SMOOTHING_M, MAX_DKAPPA_DS, import_csv
-from .synthetic import bundled_names, synthetic
-from .track import Track, TrackError
-from .tumftm import canonical_tumftm_name, fetch_tumftm, tumftm_names, tumftm_url
-
-__all__ = [
-    "Track",
-    "TrackError",
-    "bundled_names",
-    "load_track",
-    "import_csv",
-    "tumftm_names",
-    "fetch_tumftm",
-    "build",
-    "Straight",
-    "Arc",
-    "Clothoid",
-    "corner",
-    "DEFAULT_DS_M",
-    "DEFAULT_SMOOTHING_M",
-    "MAX_DKAPPA_DS",
-]
-
-
-def load_track(spec: str | os.PathLike, ds: float | None = None) -> Track:
-    """Load a track from a bundled name, a CSV path or a TUMFTM circuit name (case-insensitive).
-
-    ``ds`` is the node spacing [m]; default 1 m for synthetic circuits and
-    2 m for CSV imports. TUMFTM circuits are taken from the cache or downloaded.
-    """
-    text = os.fspath(spec)
-    if text.lower() in bundled_names():
-        return synthetic(text.lower(), ds)
-    path = Path(text).expanduser()
-    if path.is_file():
-        return import_csv(path, ds=DEFAULT_DS_M if ds is None else ds)
-    canon = canonical_tumftm_name(text)
-    if canon is not None:
-        track = import_csv(fetch_tumftm(canon), ds=DEFAULT_DS_M if ds is None else ds, name=canon)
-        return dataclasses.replace(track, source=tumftm_url(canon), meta=dict(track.meta, cache_path=track.source))
-    looks_like_path = path.suffix.lower() == ".csv" or os.sep in text or "/" in text
-    raise TrackError(
-        (f"CSV file not found: {text}. " if looks_like_path else f"unknown track {text!r}. ")
-        + f"Give a bundled track ({', '.join(bundled_names())}), the path of a CSV centre-line file "
-        f"(x_m,y_m,w_tr_right_m,w_tr_left_m), or a TUMFTM circuit name ({', '.join(tumftm_names())})"
-    )
+_EXPORTS = {
+    "Track": ".track",
+    "TrackError": ".track",
+    "load_track": ".load",
+    "bundled_names": ".synthetic",
+    "import_csv": ".csv_import",
+    "DEFAULT_DS_M": ".csv_import",
+    "DEFAULT_SMOOTHING_M": ".csv_import",
+    "MAX_DKAPPA_DS": ".csv_import",
+    "tumftm_names": ".tumftm",
+    "fetch_tumftm": ".tumftm",
+    "build": ".builder",
+    "Straight": ".builder",
+    "Arc": ".builder",
+    "Clothoid": ".builder",
+    "corner": ".builder",
+}
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = exports(__name__, _EXPORTS)

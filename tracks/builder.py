@@ -15,7 +15,6 @@ from dataclasses import dataclass, replace
 from typing import Literal, Sequence
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from .track import Track, TrackError, integrate_curvature
 
@@ -179,6 +178,8 @@ def build(
 
         p0 = np.array([getattr(segments[i], fld) for i, fld in closing], dtype=float)
         lower = [0.0 if fld in ("length", "radius", "angle_deg") else -np.inf for _, fld in closing]
+        from scipy.optimize import least_squares  # imported here: `winglap track list` stays light
+
         sol = least_squares(residual, p0, bounds=(lower, np.inf), xtol=1e-15, ftol=1e-15, gtol=1e-15)
         segments = with_params(sol.x)
         _check(segments)

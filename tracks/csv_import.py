@@ -47,8 +47,6 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-from scipy.spatial import cKDTree
 
 from .track import Track, TrackError, periodic_interp
 
@@ -121,6 +119,8 @@ def find_crossings(x: np.ndarray, y: np.ndarray) -> list[tuple[int, int]]:
     n = len(p)
     seg_len = np.hypot(*(q - p).T)
     # edges can only meet if their midpoints are within the longest edge length
+    from scipy.spatial import cKDTree  # imported here: `winglap track list` stays light
+
     pairs = cKDTree(0.5 * (p + q)).query_pairs(seg_len.max() * (1 + 1e-9) + 1e-12, output_type="ndarray")
     if pairs.size == 0:
         return []
@@ -227,6 +227,8 @@ def _smooth_and_resample(path: Path, data: np.ndarray, smoothing_m: float, ds: f
     n = max(MIN_POINTS, int(round(length / ds)))
     s = np.arange(n) * (length / n)
     fields = np.column_stack([x0, y0, psi - trend * u, kappa, w_l, w_r, arc_periodic - arc_periodic[0], speed])
+    from scipy.interpolate import CubicSpline  # imported here: `winglap track list` stays light
+
     spline = CubicSpline(np.append(u, length_poly), np.vstack([fields, fields[:1]]), bc_type="periodic", axis=0)
     u_s = s / mean_speed
     for _ in range(3):  # Newton on arc(u) = s
