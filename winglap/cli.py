@@ -1,8 +1,10 @@
-"""The ``winglap`` command line (SPEC section 10).
+"""The ``winglap`` command line.
 
 Every command prints a human-readable summary, or with ``--json`` one JSON
 object on stdout (progress and logs go to stderr).  Errors exit non-zero with
-a one-line message on stderr naming what was wrong.
+a one-line message on stderr naming what was wrong; Ctrl-C stops at once with
+exit status 130 (:mod:`winglap.signals`).  Each verb imports what it needs when
+it runs, so ``winglap --help`` and ``winglap track list`` stay light.
 """
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ import sys
 import time
 from typing import Any, Callable
 
-import numpy as np
+from winglap import signals
 
 
 class CLIError(Exception):
@@ -31,6 +33,8 @@ def _emit(args, obj: dict, human: Callable[[dict], str]) -> None:
 
 
 def _json_default(o: Any):
+    import numpy as np
+
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):
@@ -83,15 +87,31 @@ def cmd_track_show(args) -> None:
 
 
 # -- solve ----------------------------------------------------------------
-def cmd_solve(args) -> None:
+def _writable_dir(path: str):
+    """``path`` as a folder that exists and can be written, checked before any work is done."""
+    import os
+    import tempfile
     from pathlib import Path
 
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out, prefix=".winglap-write-test-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise CLIError(f"cannot write to --out {path}: {exc.strerror or exc}") from None
+    return out
+
+
+def cmd_solve(args) -> None:
     from winglap.aero import get_model
+    from winglap.studies.lap_plots import plot_all
     from winglap.tracks import load_track
 
-    from winglap.studies.lap_plots import plot_all
     from winglap.ocp.solver.lap import LapOCP
 
+    out = _writable_dir(args.out) if args.out else None  # before the solve, not after it
     model = get_model(args.aero)
     theta = model.space.parse(args.design)
     track = load_track(args.track)
@@ -110,16 +130,15 @@ def cmd_solve(args) -> None:
     else:
         ocp = LapOCP(track, ds=args.ds, model=model)
     res = ocp.solve(theta)
-    res.solve_wall_s = time.perf_counter() - t0  # build + solve, as SPEC 10 asks
+    res.solve_wall_s = time.perf_counter() - t0  # build + solve
     obj = res.summary()
     obj["compiled"] = bool(getattr(ocp, "compiled", False))
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
+    if out is not None:
         res.save(out / "lap.npz")
-        (out / "lap.json").write_text(json.dumps(obj, indent=2, default=_json_default))
         plots = plot_all(res, track, out)
-        obj["files"] = {"result": str(out / "lap.npz"), **{k: str(v) for k, v in plots.items()}}
+        obj["files"] = {"result": str(out / "lap.npz"), "summary": str(out / "lap.json"),
+                        **{k: str(v) for k, v in plots.items()}}
+        (out / "lap.json").write_text(json.dumps(obj, indent=2, default=_json_default))
         log(f"wrote {out}/lap.npz, lap.json and {len(plots)} plots")
     _emit(args, obj, _solve_text)
 
@@ -187,87 +206,111 @@ def cmd_export_c(args) -> None:
 
 # -- parser ---------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
-    from winglap.aero import DEFAULT_LAP_MODEL, model_names
+    from winglap import __version__
+    from winglap.aero.defaults import DEFAULT_LAP_MODEL, MODEL_NAMES
+    from winglap.studies.season.options import add_arguments as season_arguments
 
-    p = argparse.ArgumentParser(prog="winglap", description="Lap-time-optimal rear-wing design.")
-    sub = p.add_subparsers(dest="command", required=True)
+    models = ", ".join(MODEL_NAMES)
+    aero_help = (f"aero model: {models}, or external:module:function[:jacobian] (your Python wing "
+                 f"solver, docs/external_solver.md); default {DEFAULT_LAP_MODEL}")
+    ds_help = "grid step along the track [m] (default 2.0)"
+    p = argparse.ArgumentParser(prog="winglap", description="Lap-time-optimal rear-wing design: the wing "
+                                "that makes the car fastest around a lap, with the lap-time gradient.")
+    p.add_argument("--version", action="version", version=f"winglap {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def common(sp):
         sp.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
-    a = sub.add_parser("aero", help="wing aero of a design")
-    a.add_argument("--design", nargs="+", default=None, metavar="D", help=DESIGN_HELP)
-    a.add_argument("--model", default=DEFAULT_LAP_MODEL,
-                   help=f"aero model: {', '.join(model_names())}, or external:module:function[:jacobian]")
+    def track_arg(sp, **kw):
+        sp.add_argument("--track", metavar="T", help=TRACK_HELP, **kw)
+
+    def design_arg(sp):
+        sp.add_argument("--design", nargs="+", default=None, metavar="D", help=DESIGN_HELP)
+
+    a = sub.add_parser("aero", help="wing aero (CLA, CDA, x_CoP, L/D) of a design")
+    design_arg(a)
+    a.add_argument("--model", "--aero", dest="model", default=DEFAULT_LAP_MODEL, metavar="MODEL", help=aero_help)
     common(a)
     a.set_defaults(func=cmd_aero)
 
     t = sub.add_parser("track", help="bundled and imported tracks")
-    tsub = t.add_subparsers(dest="track_command", required=True)
-    tl = tsub.add_parser("list", help="bundled track names")
+    tsub = t.add_subparsers(dest="track_command", required=True, metavar="{list,show}")
+    tl = tsub.add_parser("list", help="bundled and downloadable track names")
     common(tl)
     tl.set_defaults(func=cmd_track_list)
-    ts = tsub.add_parser("show", help="facts about one track")
+    ts = tsub.add_parser("show", help="length, closure error, tightest radius of one track")
     ts.add_argument("track", metavar="T", help=TRACK_HELP)
     common(ts)
     ts.set_defaults(func=cmd_track_show)
+
     so = sub.add_parser("solve", help="minimum-time lap at one design, with dT/dtheta")
-    so.add_argument("--track", required=True, metavar="T", help=TRACK_HELP)
-    so.add_argument("--design", nargs="+", default=None, metavar="D", help=DESIGN_HELP)
-    so.add_argument("--ds", type=float, default=2.0, help="grid step [m] (default 2.0)")
-    so.add_argument("--aero", default=DEFAULT_LAP_MODEL,
-                    help=f"aero model: {', '.join(model_names())}, or external:module:function[:jacobian] "
-                         "(your Python wing solver, docs/external_solver.md)")
-    so.add_argument("--out", default=None, metavar="DIR", help="write lap.npz, lap.json and plots here")
+    track_arg(so, required=True)
+    design_arg(so)
+    so.add_argument("--ds", type=float, default=2.0, help=ds_help)
+    so.add_argument("--aero", default=DEFAULT_LAP_MODEL, metavar="MODEL", help=aero_help)
+    so.add_argument("--out", default=None, metavar="DIR",
+                    help="write lap.npz, lap.json and the plots here (default: write nothing)")
     common(so)
     so.add_argument("--compiled", action="store_true",
                     help="solve with the NLP compiled to C ($CC, default gcc; cached)")
     so.add_argument("--fallback", action="store_true",
                     help="with --compiled: if the C compiler is missing or fails, solve uncompiled")
     so.set_defaults(func=cmd_solve)
-    sh = sub.add_parser("shoot", help="JAX forward-shooting lap time and its jax.grad")
-    sh.add_argument("--track", required=True, metavar="T", help=TRACK_HELP)
-    sh.add_argument("--design", nargs="+", default=None, metavar="D", help=DESIGN_HELP)
-    sh.add_argument("--aero", default=DEFAULT_LAP_MODEL,
-                    help=f"aero model: {', '.join(model_names())} (default {DEFAULT_LAP_MODEL})")
-    sh.add_argument("--reference", default="centre", help="reference line of the driver (default centre)")
-    common(sh)
-    sh.set_defaults(func=cmd_shoot)
-    from winglap.studies.season.study import add_arguments as season_arguments
+
+    we = sub.add_parser("wedge", help="L/D-max wing versus lap-time-optimal wing (the main study)")
+    track_arg(we, required=True)
+    we.add_argument("--out", default="wedge-out", metavar="DIR",
+                    help="folder for wedge.npz, history.json, plots and animation (default wedge-out)")
+    we.add_argument("--ds", type=float, default=2.0, help=ds_help)
+    we.add_argument("--aero", default=DEFAULT_LAP_MODEL, metavar="MODEL",
+                    help=f"aero model with second derivatives: {models} (default {DEFAULT_LAP_MODEL})")
+    we.add_argument("--max-solves", type=int, default=25, help="outer-loop OCP solves at most (default 25)")
+    we.add_argument("--resume", action="store_true", help="continue from DIR/history.json")
+    we.add_argument("--no-animation", action="store_true", help="skip the MP4/GIF animation (faster)")
+    common(we)
+    we.set_defaults(func=cmd_wedge)
 
     se = season_arguments(sub.add_parser("season", help="one wing for several tracks (weighted lap times)"))
     common(se)
     se.set_defaults(func=cmd_season)
+
+    sh = sub.add_parser("shoot", help="JAX forward-shooting lap time and its jax.grad")
+    track_arg(sh, required=True)
+    design_arg(sh)
+    sh.add_argument("--aero", default=DEFAULT_LAP_MODEL, metavar="MODEL",
+                    help=f"aero model: {models} (default {DEFAULT_LAP_MODEL})")
+    sh.add_argument("--reference", default="centre", metavar="LINE",
+                    help="the line the driver follows: centre (default), ocp (the OCP's racing line at "
+                         "this design, one solve) or a lap.npz written by solve --out")
+    common(sh)
+    sh.set_defaults(func=cmd_shoot)
+
     ex = sub.add_parser("export-c", help="write the aero models, dynamics and lap NLP as self-contained C")
-    ex.add_argument("--out", required=True, metavar="DIR")
-    ex.add_argument("--track", default="synthetic-3100", metavar="T")
-    ex.add_argument("--ds", type=float, default=2.0)
-    ex.add_argument("--aero", default=DEFAULT_LAP_MODEL, help="aero model of the exported NLP")
-    ex.add_argument("--models", default="seed,seed-incar", help="comma-separated aero models to export")
-    ex.add_argument("--no-nlp", action="store_true")
+    ex.add_argument("--out", required=True, metavar="DIR", help="folder for the C sources and header")
+    track_arg(ex, default="synthetic-3100")
+    ex.add_argument("--ds", type=float, default=2.0, help=ds_help + " of the exported NLP")
+    ex.add_argument("--aero", default=DEFAULT_LAP_MODEL, metavar="MODEL", help="aero model of the exported NLP")
+    ex.add_argument("--models", default="seed,seed-incar", help="comma-separated aero models to export "
+                    "(default seed,seed-incar)")
+    ex.add_argument("--no-nlp", action="store_true", help="export the aero models and node dynamics only")
     common(ex)
     ex.set_defaults(func=cmd_export_c)
-    we = sub.add_parser("wedge", help="L/D-max wing versus lap-time-optimal wing")
-    we.add_argument("--track", required=True, metavar="T")
-    we.add_argument("--out", default="wedge-out", metavar="DIR")
-    we.add_argument("--ds", type=float, default=2.0, help="grid step [m] (default 2.0)")
-    we.add_argument("--aero", default=DEFAULT_LAP_MODEL)
-    we.add_argument("--max-solves", type=int, default=25, help="outer-loop OCP solves at most")
-    we.add_argument("--resume", action="store_true", help="continue from DIR/history.json")
-    we.add_argument("--no-animation", action="store_true")
-    common(we)
-    we.set_defaults(func=cmd_wedge)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
+    signals.install()  # first: Ctrl-C from here on stops at once with status 130
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         args.func(args)
-    except KeyboardInterrupt:
+        sys.stdout.flush()
+    except BrokenPipeError:  # stdout's reader went away (winglap track list | head)
+        return signals.quiet_broken_pipe()
+    except KeyboardInterrupt:  # only where the signal handler could not be installed
         print("winglap: interrupted", file=sys.stderr)
-        return 130
+        return signals.EXIT_INTERRUPTED
     except (CLIError, ValueError, OSError, RuntimeError) as exc:
         msg = " ".join(str(exc).split()) or type(exc).__name__
         print(f"winglap {args.command}: error: {msg}", file=sys.stderr)
