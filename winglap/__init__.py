@@ -13,12 +13,15 @@ Subpackages: ``tracks`` (circuits), ``aero`` (design space, wing models),
 """
 from winglap._lazy import exports
 
-try:
+
+def _version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
-    __version__ = version("winglap")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree that is not installed
-    __version__ = "unknown"
+    try:
+        return version("winglap")
+    except PackageNotFoundError:  # pragma: no cover - a source tree that is not installed
+        return "unknown"
+
 
 _EXPORTS = {
     "LapOCP": ".ocp.solver.lap",
@@ -38,4 +41,11 @@ _EXPORTS = {
     "model_names": ".aero",
 }
 __all__ = sorted(_EXPORTS) + ["__version__"]
-__getattr__, __dir__ = exports(__name__, _EXPORTS)
+_getattr, __dir__ = exports(__name__, _EXPORTS)
+
+
+def __getattr__(attr: str):
+    if attr == "__version__":  # read on first use: importing winglap stays cheap
+        globals()["__version__"] = v = _version()
+        return v
+    return _getattr(attr)

@@ -1,6 +1,6 @@
 """``python -m winglap``: the command line."""
 import sys
 
-from winglap.cli import main
+from winglap._main import main
 
 sys.exit(main())

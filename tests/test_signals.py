@@ -1,0 +1,86 @@
+"""Ctrl-C and SIGTERM stop the command at once: exit 130 (143), one line, no worker left behind.
+
+The signals are sent to the command's process alone, with the default SIGINT
+disposition a terminal gives it, as a user's Ctrl-C or a job scheduler's kill.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True).stdout
+    except FileNotFoundError:  # pragma: no cover
+        pytest.skip("ps is not available")
+    return [int(x) for x in out.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie counts as gone: it holds no memory and runs nothing
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+def _start(*argv: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "winglap", *argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, preexec_fn=lambda: signal.signal(
+                                signal.SIGINT, signal.SIG_DFL))
+
+
+def _wait_for(proc: subprocess.Popen, text: str, timeout: float = 120.0) -> str:
+    """Read stderr until ``text`` appears (the solve has started)."""
+    seen = ""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        line = proc.stderr.readline()
+        if not line:
+            break
+        seen += line
+        if text in line:
+            return seen
+    raise AssertionError(f"{text!r} never appeared on stderr: {seen!r}")
+
+
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGINT, 130, "interrupted"),
+                                             (signal.SIGTERM, 143, "terminated")])
+def test_a_signal_during_a_raced_cold_solve_stops_it_at_once_and_kills_the_worker(sig, code, word):
+    proc = _start("solve", "--track", "synthetic-3100", "--ds", "1", "--json")
+    _wait_for(proc, "winglap solve:")
+    time.sleep(3.0)  # inside Ipopt, the raced worker forked
+    workers = _children(proc.pid)
+    t0 = time.monotonic()
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=30)
+    assert time.monotonic() - t0 < 5.0, "the command did not stop at once"
+    assert proc.returncode == code, err
+    assert f"winglap: {word}" in err
+    assert "Traceback" not in err and "lap time" not in out and out.strip() == ""
+    time.sleep(0.5)
+    assert not [w for w in workers if _alive(w)], f"workers left behind: {workers}"
+
+
+@pytest.mark.parametrize("delay", [0.5, 1.5])
+def test_ctrl_c_during_start_up_prints_no_traceback(delay):
+    proc = _start("solve", "--track", "synthetic-3100", "--ds", "4")
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert "winglap: interrupted" in err
