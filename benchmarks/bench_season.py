@@ -30,7 +30,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from winglap.studies.season.engine import season_optimum  # noqa: E402
+from winglap.studies.season.driver import season_optimum  # noqa: E402
 from winglap.tracks import bundled_names  # noqa: E402
 
 TARGET = 0.65

@@ -10,7 +10,7 @@ _EXPORTS = {
     "History": ".optimise",
     "lap_optimal_trust_region": ".external_trust_region",
     "run_wedge": ".wedge.study",
-    "Season": ".season.engine",
+    "Season": ".season.driver",
     "run_season": ".season.study",
 }
 __all__ = sorted(_EXPORTS)

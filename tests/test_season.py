@@ -10,8 +10,12 @@ import pytest
 
 from winglap.aero import REAR_WING
 from winglap.studies.optimise import lap_optimal_newton
-from winglap.studies.season.engine import (Season, SeasonError, TrackEvaluator, TrackJob, assign_tracks, blas_threads,
-                        parse_tracks, parse_weights, season_optimum, trust_region_newton)
+from winglap.ocp.solver.blas import blas_threads
+from winglap.studies.season.backends import assign_tracks
+from winglap.studies.season.driver import Season, season_optimum
+from winglap.studies.season.evaluator import TrackEvaluator, TrackJob
+from winglap.studies.season.inputs import SeasonError, parse_tracks, parse_weights
+from winglap.studies.season.optimiser import trust_region_newton
 from winglap.ocp.solver.lap import LapOCP
 from winglap.tracks import load_track
 
@@ -189,7 +193,7 @@ def test_serial_and_dask_local_cluster_give_the_same_answer(serial):
 
 def test_unreachable_scheduler_is_a_clear_error():
     pytest.importorskip("distributed")
-    from winglap.studies.season.engine import DaskBackend
+    from winglap.studies.season.backends import DaskBackend
 
     with pytest.raises(SeasonError, match="cannot connect to the dask scheduler"):
         DaskBackend([], "tcp://127.0.0.1:9", timeout=1.0)

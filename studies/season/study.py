@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from winglap.aero import DEFAULT_LAP_MODEL, get_model
-from winglap.studies.season.engine import Season, SeasonError, parse_tracks
+from winglap.studies.season.driver import Season
+from winglap.studies.season.inputs import SeasonError, parse_tracks
 
 
 def log(msg: str) -> None:
