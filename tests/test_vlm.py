@@ -1,4 +1,4 @@
-"""Validation of the ``vlm`` aero model (aero/vlm.py).
+"""Validation of the ``vlm`` aero model (aero/vlm/).
 
 Numbers measured when these tests were written are quoted in docs/vlm.md.
 """
@@ -18,13 +18,12 @@ from winglap.aero.vlm import (
     Panelling,
     Planform,
     VLMModel,
-    _lu_solve_nopivot,
-    _Ops,
-    _section_correction,
     lattice,
     rear_wing_lattice,
     wing_elements,
 )
+from winglap.aero.vlm.ops import _lu_solve_nopivot, _Ops
+from winglap.aero.vlm.section import _section_correction
 
 SP = REAR_WING
 BASE = SP.baseline
@@ -56,7 +55,7 @@ def _biot_savart_quadrature(P, A, B, n=20001):
 
 def test_horseshoe_kernel_matches_biot_savart_quadrature():
     """One horseshoe with a long (100-chord) wake against brute-force Biot-Savart."""
-    from winglap.aero.vlm import _diffs, _normalwash, _REAL, _Sources
+    from winglap.aero.vlm.kernels import _diffs, _normalwash, _REAL, _Sources
 
     ops = _Ops("numpy")
     A, B = np.array([0.1, 0.2, 0.05]), np.array([0.3, 0.7, -0.02])
@@ -126,7 +125,7 @@ def test_lifting_line_rectangular_wing_AR20():
 
 def test_section_model_thin_airfoil_and_convergence():
     """2-D section: cambered plate vs thin-airfoil theory; the 3-element section converges."""
-    from winglap.aero.vlm import _section_system
+    from winglap.aero.vlm.section import _section_system
 
     ops = _Ops("numpy")
     m = 0.05

@@ -1,0 +1,134 @@
+"""The symmetric horseshoe lattice of a multi-element wing in ground effect: influence
+matrix, linear solve, Kutta-Joukowski lift, Trefftz-plane induced drag, centre of pressure."""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from winglap.aero import xp
+from winglap.aero.vlm.kernels import _IMAGE, _REAL, _bound_u, _diffs, _normalwash, _Sources, _trefftz_wash
+from winglap.aero.vlm.layout import Element, LatticeResult, Panelling, Planform
+from winglap.aero.vlm.ops import _cols, _Ops
+from winglap.aero.vlm.section import _bc_angle, _rows, _section_correction, _section_system
+
+
+def lattice(elements: Sequence[Element], plan: Planform, panelling: Panelling = Panelling()) -> LatticeResult:
+    """Solve the symmetric horseshoe lattice of a (multi-element) wing at V = 1, rho = 1.
+
+    The same code runs on numpy, JAX and CasADi scalars: every geometric input
+    may be symbolic.  Unknowns are the circulations of the right half only; the
+    left half enters through mirrored influences (reflection in y = 0 with the
+    node order kept, hence opposite circulation), the ground through image
+    horseshoes reflected in the ground plane z = clearance (lift frame) with
+    opposite circulation.  Lift: Kutta-Joukowski on the bound segments with the
+    free stream plus the x-velocity of the ground images; induced drag: Trefftz
+    plane.  See the module docstring for the conventions.
+    """
+    if len(panelling.n_chord) != len(elements):
+        raise ValueError(f"panelling has {len(panelling.n_chord)} chordwise counts for {len(elements)} elements")
+    probe = [plan.half_span, plan.sweep, plan.dihedral, plan.twist, plan.washout, plan.clearance]
+    for e in elements:
+        probe += [e.x_le, e.z_le, e.chord, e.incidence, e.camber, e.extra_incidence]
+    ops = _Ops(xp.backend(*[p for p in probe if p is not None]))
+    ns = panelling.n_span
+    ground = plan.clearance is not None
+    h2 = 2.0 * plan.clearance if ground else None
+
+    row_e, row_sb, row_sc = _rows(panelling.n_chord)
+    R = len(row_e)
+    N = R * ns
+
+    cosd = [xp.cos(e.incidence) for e in elements]
+    sind = [xp.sin(e.incidence) for e in elements]
+    x_le = ops.vec([e.x_le for e in elements])
+    z_le = ops.vec([e.z_le for e in elements])
+    ccos = ops.vec([e.chord * c for e, c in zip(elements, cosd)])
+    csin = ops.vec([e.chord * s for e, s in zip(elements, sind)])
+    hs = plan.half_span
+    cosG, sinG = xp.cos(plan.dihedral), xp.sin(plan.dihedral)
+    hsT = hs * xp.tan(plan.sweep)
+    hsD = hs * sinG / cosG
+
+    # panels p = r * ns + j ; nodes q = r * (ns + 1) + j
+    p_row, p_j = np.repeat(np.arange(R), ns), np.tile(np.arange(ns), R)
+    q_row, q_j = np.repeat(np.arange(R), ns + 1), np.tile(np.arange(ns + 1), R)
+    eta_nodes, eta_mid = panelling.stations()
+    eta_p, eta_q = eta_mid[p_j], eta_nodes[q_j]
+    deta_s = eta_nodes[1:] - eta_nodes[:-1]
+    deta = deta_s[p_j]
+    qa = p_row * (ns + 1) + p_j
+
+    def points(rows, s, eta):
+        e_idx = row_e[rows]
+        if plan.chord_scale is not None:
+            s = 0.25 + (s - 0.25) * np.asarray(plan.chord_scale(eta), dtype=float)
+        X = ops.take(x_le, e_idx) + ops.const(s) * ops.take(ccos, e_idx) + ops.const(eta) * hsT
+        Y = ops.const(eta) * hs
+        Z = ops.take(z_le, e_idx) - ops.const(s) * ops.take(csin, e_idx) - ops.const(eta) * hsD
+        return X, Y, Z
+
+    cp = points(p_row, row_sc[p_row], eta_p)  # control points
+    bm = points(p_row, row_sb[p_row], eta_p)  # bound-vortex midpoints
+    real = _Sources(*points(q_row, row_sb[q_row], eta_q), qa, qa + 1, deta, hs, hsT, hsD)
+
+    # section correction and the centre of circulation of the section
+    if panelling.n_section:
+        d_A, d_rhs, x_off_r, x_c, z_c = _section_correction(
+            ops, elements, panelling.n_chord, panelling.n_section, plan.clearance)
+    elif ground and panelling.lump_images:
+        Ac, bc, xbc, zbc, _, _ = _section_system(ops, elements, panelling.n_chord, plan.clearance)
+        gc = ops.solve(Ac, bc)
+        x_c, z_c = ops.sum(gc * xbc) / ops.sum(gc), ops.sum(gc * zbc) / ops.sum(gc)
+
+    # ground-image sources: every panel, or one lumped lifting line per strip
+    if ground and panelling.lump_images:
+        eq = eta_nodes
+        img = _Sources(x_c + ops.const(eq) * hsT, ops.const(eq) * hs, z_c - ops.const(eq) * hsD,
+                       np.arange(ns), np.arange(ns) + 1, deta_s, hs, hsT, hsD)
+        img_cols = p_j  # lumped strip j carries sum_r Gamma_{r, j}
+    else:
+        img, img_cols = real, np.arange(N)
+
+    # --- influence matrix: normal velocity at the control points per unit circulation
+    n = (ops.take(ops.vec([s * cosG for s in sind]), row_e[p_row]),
+         ops.take(ops.vec([c * sinG for c in cosd]), row_e[p_row]),
+         ops.take(ops.vec([c * cosG for c in cosd]), row_e[p_row]))
+    A = _normalwash(ops, _diffs(ops, *cp, real, None), real, _REAL, n)
+    if ground:
+        A = A + _cols(ops, _normalwash(ops, _diffs(ops, *cp, img, h2), img, _IMAGE, n), img_cols)
+
+    # --- right-hand side: the free stream through the local surface normal
+    tw = plan.twist * ops.const(eta_p) - plan.washout * ops.const(eta_p**2)
+    phi = ops.take(ops.vec([_bc_angle(elements[row_e[r]], row_sc[r]) for r in range(R)]), p_row) + tw
+    rhs = -xp.sin(phi) * cosG
+    x_off = 0.0
+    if panelling.n_section:
+        rhs = rhs + ops.take(d_rhs, p_row) * cosG
+        x_off = ops.take(x_off_r, p_row)
+        same = (p_j[:, None] == p_j[None, :]).astype(float)  # rows of one strip
+        A = A + ops.take(ops.reshape_flat(d_A), p_row[:, None] * R + p_row[None, :]) * ops.const(same) * cosG
+    gamma = ops.solve(A, rhs)
+
+    # --- lift: Kutta-Joukowski, free stream plus the ground images' x-velocity
+    dy = ops.const(deta) * hs
+    u = 0.0
+    if ground:
+        dimg = _diffs(ops, *bm, img, h2)
+        u = ops.matvec(_cols(ops, _bound_u(ops, dimg, img, _IMAGE), img_cols), gamma)
+    lift_p = 2.0 * gamma * (1.0 + u) * dy  # L / q per half-span panel (q = 1/2)
+    CLA = 2.0 * ops.sum(lift_p)
+
+    # --- induced drag: Trefftz plane, D/q = -(rho/2) sum Gamma w_n ds / q, two halves
+    T = _trefftz_wash(ops, _diffs(ops, *bm, real, None), real, _REAL, cosG, sinG)
+    if ground:
+        T = T + _cols(ops, _trefftz_wash(ops, dimg, img, _IMAGE, cosG, sinG), img_cols)
+    CDiA = -2.0 * ops.sum(gamma * ops.matvec(T, gamma) * dy) / cosG
+
+    # --- centre of pressure
+    x_load = bm[0] + x_off
+    L_half = ops.sum(lift_p)
+    x_cp = ops.sum(lift_p * x_load) / L_half
+    x_cp_local = ops.sum(lift_p * (x_load - ops.const(eta_p) * hsT)) / L_half
+    CLA_el = [2.0 * ops.sum(lift_p * ops.const((row_e[p_row] == ie).astype(float))) for ie in range(len(elements))]
+    return LatticeResult(gamma=gamma, CLA=CLA, CDiA=CDiA, x_cp=x_cp, x_cp_local=x_cp_local, CLA_elements=CLA_el)

@@ -1,0 +1,65 @@
+"""The rear wing of the design space as lattice input: element sections and planform."""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from winglap.aero import xp
+from winglap.aero.vlm.solver import lattice
+from winglap.aero.vlm.layout import Element, LatticeResult, Panelling, Planform
+
+H_CLEARANCE = 0.85  # m: root leading edge of the mainplane above the ground (F1 rear wing ~0.8-0.95 m)
+CHORD_FRACTIONS = (1.0, 0.45, 0.30)  # element chords / mainplane chord (mainplane, flap1, flap2)
+GAP = (0.04, 0.04)  # slot gap of flap1, flap2 (normal to the element ahead) / mainplane chord
+OVERLAP = (0.03, 0.03)  # overlap of flap1, flap2 (along the element ahead) / mainplane chord
+CAMBER = (0.087, 0.087, 0.087)  # parabolic camber / element chord: high-lift sections (Selig S1223: 8.7 %)
+DEFAULT_PANELLING = Panelling()  # 6 strips per half span, 2 + 1 + 1 chordwise panels, 8-vortex section
+
+
+
+def wing_elements(d: Mapping[str, Any]) -> list[Element]:
+    """Root sections of mainplane, flap1 and flap2 in the lift frame for the design ``d``.
+
+    Incidences: mainplane = wing_AoA; flap1 = mainplane + flap1_deg; flap2 =
+    flap1 + flap2_deg (each flap relative to the element ahead of it).  Each flap
+    leading edge sits OVERLAP upstream of the trailing edge of the element ahead
+    (along its chord) and GAP below it (towards its pressure side).  The Gurney
+    enters as the surrogate's lift increment 0.04 (gurney_mm / 10) turned into a
+    zero-lift-angle shift of every section (divided by a0 = 2 pi).
+    """
+    c = d["chord"]
+    inc = [xp.radians(d["wing_AoA_deg"])]
+    inc.append(inc[0] + xp.radians(d["flap1_deg"]))
+    inc.append(inc[1] + xp.radians(d["flap2_deg"]))
+    gurney = 0.04 * (d["gurney_mm"] / 10.0) / (2.0 * xp.pi)
+    els: list[Element] = []
+    x, z = 0.0 * c, 0.0 * c
+    for i in range(3):
+        if i > 0:
+            prev = els[-1]
+            cp, sp = xp.cos(prev.incidence), xp.sin(prev.incidence)
+            xte = prev.x_le + prev.chord * cp
+            zte = prev.z_le - prev.chord * sp
+            ov, gp = OVERLAP[i - 1] * c, GAP[i - 1] * c
+            x = xte - ov * cp - gp * sp
+            z = zte + ov * sp - gp * cp
+        els.append(Element(x, z, CHORD_FRACTIONS[i] * c, inc[i], CAMBER[i], gurney))
+    return els
+
+
+def wing_planform(d: Mapping[str, Any], clearance: Any = H_CLEARANCE) -> Planform:
+    """The design's span, sweep, dihedral, twist and washout (angles to radians)."""
+    return Planform(
+        half_span=0.5 * d["span"],
+        sweep=xp.radians(d["sweep_deg"]),
+        dihedral=xp.radians(d["dihedral_deg"]),
+        twist=xp.radians(d["twist_deg"]),
+        washout=xp.radians(d["tip_washout_deg"]),
+        clearance=clearance,
+    )
+
+
+
+def rear_wing_lattice(d: Mapping[str, Any], panelling: Panelling = DEFAULT_PANELLING,
+                      clearance: Any = H_CLEARANCE) -> LatticeResult:
+    """The lattice solution of the design ``d`` ({name: value}, design-space units)."""
+    return lattice(wing_elements(d), wing_planform(d, clearance), panelling)
