@@ -1,4 +1,4 @@
-"""Optimisation animation (studies/animation.py): a short MP4 + GIF, frame count, size, codec; timeline; geometry."""
+"""Optimisation animation (studies/wedge/animation/): a short MP4 + GIF, frame count, size, codec; timeline; geometry."""
 from __future__ import annotations
 
 import math

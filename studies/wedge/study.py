@@ -1,11 +1,11 @@
 """The wedge: the L/D-max wing versus the lap-time-optimal wing on one track.
 
-    python -m studies.wedge --track synthetic-3100 --out wedge-out     (or: winglap wedge ...)
+    python -m winglap.studies.wedge --track synthetic-3100 --out wedge-out     (or: winglap wedge ...)
 
 Pass A maximises the wing's L/D over the design box and solves the lap at that
 wing; pass B minimises the lap time itself (projected trust-region Newton on
 the multiplier gradient and reduced Hessian, one warm-started OCP solve per
-iterate).  Writes the results file (SPEC section 8), ``history.json`` after
+iterate).  Writes the results file (:mod:`winglap.studies.wedge.results`), ``history.json`` after
 every solve (``--resume`` continues from it), the plots and the animation, and
 prints the three wings side by side.
 """
@@ -33,7 +33,7 @@ def log(msg: str) -> None:
 
 def run_wedge(track_spec: str, out_dir: str | Path, *, ds: float = 2.0, model: str = DEFAULT_LAP_MODEL,
               max_solves: int = 25, resume: bool = False, animation: bool = True) -> dict:
-    """Run the study; returns the SPEC section 10 summary (plus the side-by-side table data)."""
+    """Run the study; returns the summary (laps [s], the three wings, the outer loop, the files)."""
     t_start = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -42,7 +42,7 @@ def run_wedge(track_spec: str, out_dir: str | Path, *, ds: float = 2.0, model: s
         raise ValueError(
             f"wedge: aero model {model.name!r} is an external solver without second derivatives, and the "
             "wedge's outer loop is a Newton method on the design Hessian; optimise an external wing with "
-            "ocp.surrogate_tr.lap_optimal_trust_region (see docs/external_solver.md)")
+            "winglap.studies.external_trust_region.lap_optimal_trust_region (see docs/external_solver.md)")
     sp = model.space
     track = load_track(track_spec)
     log(f"wedge: {track.name} ({track.length:.0f} m), ds {ds} m, aero {model.name}")
@@ -97,7 +97,7 @@ def run_wedge(track_spec: str, out_dir: str | Path, *, ds: float = 2.0, model: s
              "speed_difference": plot_speed_difference(r_opt, r_ld, track, out / "speed_difference.png")}
     if animation:
         try:
-            from winglap.studies.wedge.animation import render_animation
+            from winglap.studies.wedge.animation.render import render_animation
         except ImportError:  # pragma: no cover - the renderer ships with the package
             log("  animation renderer not available; skipped")
         else:

@@ -1,0 +1,157 @@
+"""The animation's writers (H.264 MP4 through imageio-ffmpeg, GIF through Pillow, both streamed),
+:func:`render_animation` and its command line.
+"""
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from winglap.studies.wedge.animation.scene import _Scene
+from winglap.studies.wedge.animation.timeline import frame_states, keyframes
+
+log = logging.getLogger(__name__)
+
+# libx264 preset: "veryfast" keeps the encoder from becoming the bottleneck (docs/studies.md)
+X264_PRESET = "veryfast"
+# Pillow quantizer of the GIF frames: 2 = fast octree
+GIF_QUANTIZER = 2
+
+
+def _gif_writer(path: Path, fps: float):
+    """A GIF writer that streams frames to the file (imageio's Pillow GIF writer); falls back to the v3
+    Pillow plugin (which keeps the frames until it closes) if the streaming one is unavailable."""
+    import imageio.v2 as iio2
+
+    try:
+        w = iio2.get_writer(path, format="GIF-PIL", mode="I", duration=1.0 / fps, loop=0,
+                            subrectangles=False, palettesize=256, quantizer=GIF_QUANTIZER)
+        return w.append_data, w.close
+    except (ImportError, ValueError, RuntimeError):  # pragma: no cover - depends on the imageio/Pillow versions
+        import imageio.v3 as iio3
+
+        f = iio3.imopen(path, "w", plugin="pillow")
+        return (lambda im: f.write(im, duration=1000.0 / fps, loop=0, is_batch=False)), f.close
+
+
+def _title(results: Mapping) -> str:
+    bits = ["rear-wing optimisation, baseline to lap-time optimum"]
+    for k, fmt in (("track", "{}"), ("aero_model", "aero {}"), ("method", "{}")):
+        if k in results:
+            bits.append(fmt.format(str(np.asarray(results[k]))))
+    return "  ·  ".join(bits)
+
+
+def render_animation(results: dict, out_dir, *, duration_s: float = 24.0, fps: int = 30,
+                     size: tuple[int, int] = (1280, 720), gif: bool = True, gif_fps: int = 10,
+                     gif_width: int = 640, progress: Callable[[int, int], None] | None = None,
+                     stem: str = "wedge_animation", stats: dict | None = None) -> dict[str, Path]:
+    """Write the optimisation animation: ``{out_dir}/{stem}.mp4`` (and ``{stem}.gif``).
+
+    results: the results dict (:func:`winglap.studies.wedge.results.load_wedge`; needs
+    design_names, design_history, lap_history, cla_history, cda_history and
+    uses theta_init, theta_opt, lap_init, lap_opt, track, aero_model, method if
+    present).  MP4: H.264 (libx264, yuv420p, imageio quality 7) at ``fps`` and
+    ``size`` (even width and height; multiples of 16 avoid any rescaling),
+    ``round(duration_s * fps)`` frames, streamed to ffmpeg one at a time.  GIF:
+    ``gif_fps`` frames per second taken from the same frames, ``gif_width``
+    wide, streamed to the file.  ``progress(done, total)`` is called after
+    every frame.  ``stats``, if given, receives frames, wall_s, draw_s,
+    setup_s, fps_overall and fps_draw.  Returns ``{"mp4": path, "gif": path}``
+    (no "gif" when ``gif`` is False).
+    """
+    import imageio
+    from PIL import Image
+
+    w, h = int(size[0]), int(size[1])
+    if w % 2 or h % 2 or w < 320 or h < 180:
+        raise ValueError(f"size must be even and at least 320x180, got {w}x{h}")
+    if fps <= 0 or duration_s <= 0 or gif_fps <= 0:
+        raise ValueError("fps, gif_fps and duration_s must be positive")
+    n_frames = max(int(round(duration_s * fps)), 1)
+    kf = keyframes(results)
+    states = frame_states(kf, n_frames, fps)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"mp4": out / f"{stem}.mp4"}
+
+    gif_fps = min(gif_fps, fps)
+    gif_set: set[int] = set()
+    gw = gh = 0
+    if gif:
+        paths["gif"] = out / f"{stem}.gif"
+        n_gif = max(int(round(n_frames * gif_fps / fps)), 1)
+        gif_set = {min(int(round(j * fps / gif_fps)), n_frames - 1) for j in range(n_gif)}
+        gw = int(gif_width) // 2 * 2
+        gh = int(round(gw * h / w)) // 2 * 2
+
+    t0 = time.perf_counter()
+    scene = _Scene(kf, (w, h), _title(results))
+    t_setup = time.perf_counter() - t0
+    mb = 16 if (w % 16 == 0 and h % 16 == 0) else 2
+    writer = imageio.get_writer(paths["mp4"], fps=fps, codec="libx264", quality=7, pixelformat="yuv420p",
+                                macro_block_size=mb, ffmpeg_log_level="error",
+                                output_params=["-preset", X264_PRESET] if X264_PRESET else None)
+    gif_append = gif_close = None
+    t_draw = 0.0
+    try:
+        if gif:
+            gif_append, gif_close = _gif_writer(paths["gif"], gif_fps)
+        img, last_u = None, None
+        for i, st in enumerate(states):
+            if st.u != last_u:  # the holds repeat the same picture: draw it once
+                t1 = time.perf_counter()
+                img = scene.frame(st)  # RGBA view of the canvas (ffmpeg converts to yuv420p)
+                t_draw += time.perf_counter() - t1
+                last_u = st.u
+            writer.append_data(img)
+            if i in gif_set:
+                small = Image.fromarray(img[:, :, :3]).resize((gw, gh), Image.BOX)  # area average
+                gif_append(np.asarray(small))
+            if progress is not None:
+                progress(i + 1, n_frames)
+    finally:
+        writer.close()
+        if gif_close is not None:
+            gif_close()
+        scene.close()
+    wall = time.perf_counter() - t0
+    info = {"frames": n_frames, "wall_s": wall, "draw_s": t_draw, "setup_s": t_setup,
+            "fps_overall": n_frames / wall, "fps_draw": n_frames / max(t_draw, 1e-9)}
+    log.info("animation: %d frames %dx%d in %.1f s (%.1f frames/s overall, drawing %.1f frames/s; setup %.2f s)",
+             n_frames, w, h, wall, info["fps_overall"], info["fps_draw"], t_setup)
+    if stats is not None:
+        stats.update(info)
+    return paths
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import argparse
+
+    from winglap.studies.wedge.results import load_wedge
+
+    ap = argparse.ArgumentParser(prog="python -m winglap.studies.wedge.animation",
+                                 description="Animation of the wedge's outer optimisation loop (MP4 + GIF).")
+    ap.add_argument("results", help="results file (wedge.npz)")
+    ap.add_argument("out_dir")
+    ap.add_argument("--duration", type=float, default=24.0, help="seconds (default 24)")
+    ap.add_argument("--fps", type=int, default=30)
+    ap.add_argument("--size", default="1280x720", help="WxH (default 1280x720)")
+    ap.add_argument("--no-gif", action="store_true")
+    a = ap.parse_args(argv)
+    w, h = (int(v) for v in a.size.lower().split("x"))
+    s: dict = {}
+    paths = render_animation(load_wedge(a.results), a.out_dir, duration_s=a.duration, fps=a.fps, size=(w, h),
+                             gif=not a.no_gif, stats=s)
+    for k, p in paths.items():
+        print(f"{k}: {p}")
+    print(f"{s['frames']} frames in {s['wall_s']:.1f} s: {s['fps_overall']:.1f} frames/s overall "
+          f"(drawing {s['fps_draw']:.1f} frames/s)")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
