@@ -1,4 +1,4 @@
-"""Season speed benchmark (issue item 7): the same season optimisation serially and on 2 local workers.
+"""Season speed benchmark: the same season optimisation serially and on 2 local workers.
 
 Target: a season of the 4 bundled tracks on 2 local worker processes takes
 <= 0.65x the wall time of the serial run.  Wall time is the whole

@@ -1,4 +1,4 @@
-"""Design-study speed benchmark (issue: design studies). Prints measured figures.
+"""Design-study speed benchmark. Prints measured figures.
 
 * Pass B, outer loop: the lap-optimal wing on synthetic-3100 from the baseline
   by the projected trust-region Newton loop the wedge uses (and, with

@@ -1,8 +1,8 @@
 """Lap-optimal wing with few calls of an expensive external wing solver (trust region on a local model).
 
-With an external solver (:class:`aero.callback.ExternalAeroModel`) the cost
+With an external solver (:class:`winglap.aero.callback.ExternalAeroModel`) the cost
 sits in the wing, not in the lap: a CFD run per design against a lap OCP of
-about a second.  The plain outer loop (:func:`ocp.optimise.lap_optimal_outer`)
+about a second.  The plain outer loop (:func:`winglap.studies.optimise.lap_optimal_outer`)
 calls the wing solver at every lap solve (a value and a Jacobian).  This
 module spends lap solves instead of wing calls:
 
@@ -10,7 +10,7 @@ module spends lap solves instead of wing calls:
 
 where ``T_lap`` is the lap OCP in the wing values (cheap, exact, with its
 exact gradient dT/da and Hessian d2T/da2 from the multipliers,
-:class:`~aero.callback.WingOutputModel`) and ``a(theta)`` the expensive
+:class:`~winglap.aero.callback.WingOutputModel`) and ``a(theta)`` the expensive
 solver.  Around an accepted centre ``z_c`` (normalised design) the wing is
 replaced by a local model
 
@@ -25,7 +25,7 @@ see :func:`fit_curvatures` -- that reproduces them in least squares (the
 
 1. minimises ``T_lap(m(z))`` over the design box intersected with the trust
    region ``|z - z_c|_inf <= radius`` -- with the *real* lap OCP, by the
-   projected trust-region Newton loop of :func:`ocp.season.trust_region_newton`
+   projected trust-region Newton loop of :func:`winglap.studies.optimise.trust_region_newton`
    (gradient ``dm/dz' dT/da``, Hessian ``dm/dz' d2T/da2 dm/dz + sum_i dT/da_i
    B_i``), lap solves only;
 2. calls the wing solver once at the trial design, solves the lap there and
@@ -218,7 +218,7 @@ def lap_optimal_trust_region(ocp: LapOCP, theta0=None, *, radius: float = 0.25, 
 
     Every wing call goes through ``ocp.model`` (counted there); the result's
     ``calls`` are this run's.  Returns the centre with the lowest lap time
-    (the last accepted one) and its :class:`~ocp.results.LapResult` through
+    (the last accepted one) and its :class:`~winglap.ocp.solver.results.LapResult` through
     ``ocp`` (with ``dT/dtheta``; no extra call: value and Jacobian are cached).
     """
     ext = ocp.model

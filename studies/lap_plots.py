@@ -1,7 +1,7 @@
 """Plots of a solved lap: track map, speed trace, g-g diagram, design gradient.
 
-Every function takes a :class:`~ocp.results.LapResult` (and, for the map, the
-:class:`~tracks.track.Track`), renders off-screen with the Agg backend and
+Every function takes a :class:`~winglap.ocp.solver.results.LapResult` (and, for the map, the
+:class:`~winglap.tracks.track.Track`), renders off-screen with the Agg backend and
 writes one PNG, returning its :class:`~pathlib.Path`.  Figures are built as
 plain :class:`matplotlib.figure.Figure` objects drawn by ``FigureCanvasAgg``
 (no pyplot state, the global backend is left alone, nothing is ever shown), so

@@ -2,14 +2,23 @@
 
 * :func:`ld_max` maximises the wing's CLA/CDA over the design box (L-BFGS-B
   with the exact CasADi gradient).
-* :func:`lap_optimal_outer` minimises the OCP lap time over the box with
-  L-BFGS-B in normalised coordinates; every function value and gradient is one
-  OCP solve (warm-started from the previous one) and its multiplier gradient.
+* :func:`lap_optimal_newton` minimises the OCP lap time over the box by a
+  projected trust-region Newton method in normalised coordinates: one OCP
+  solve per iterate (warm-started from the accepted iterate), its multiplier
+  gradient and reduced Hessian.  The wedge and the season use it.
+* :func:`trust_region_newton` is that loop for any objective
+  ``evaluate(z) -> (value, grad, hess, token)`` on [0, 1]^n (the season's
+  weighted lap and the external trust region's inner problem use it too), with
+  :func:`projected_gradient` and the box-constrained step it takes.
+* :func:`lap_optimal_outer` minimises the lap time with L-BFGS-B in
+  normalised coordinates; every function value and gradient is one OCP solve
+  (warm-started from the previous one) and its multiplier gradient.
 * :func:`lap_optimal_simultaneous` solves one NLP in which the design is a
   bounded decision variable beside the trajectory.
 
-Each records a history (design, gradient, lap time, aero per iteration) that
-a study writes as it goes, so an interrupted run keeps what it computed.
+Each lap loop records a :class:`History` (design, gradient, lap time, aero
+per solve) that a study writes as it goes, so an interrupted run keeps what it
+computed.
 """
 from __future__ import annotations
 
@@ -32,7 +41,7 @@ from winglap.ocp.solver.lap import LapOCP, SolveError
 
 @dataclass
 class History:
-    """One row per OCP solve of an optimisation (SPEC section 8 *_history arrays)."""
+    """One row per OCP solve of an optimisation (the results file's ``*_history`` arrays)."""
 
     design: list = field(default_factory=list)  # (15,) physical
     gradient: list = field(default_factory=list)  # dT/dtheta (15,)
@@ -306,9 +315,8 @@ def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = Non
     predicting less than ``min_gain``, or ``max_evals`` evaluations; and also
     when rejections have shrunk the trust radius below ``xtol`` (0 disables
     it; ``lap_optimal_newton`` does): the quadratic model then no longer
-    predicts the solver's values even over tiny steps (measured on a 4-track
-    season: 13 of 25 evaluations spent at radius < 1e-3 for 0.1 ms of weighted
-    lap), which is convergence to the solver's accuracy.  A model that
+    predicts the solver's values even over tiny steps (docs/studies.md), which
+    is convergence to the solver's accuracy.  A model that
     predicts no decrease never accepts a step (``_box_newton_step`` returns a
     descent step, so this guards only against a failed evaluation).  A failed
     evaluation at ``z0`` raises ``error``.  ``unit`` (of the value, e.g. " s") and

@@ -1,4 +1,4 @@
-"""Season-wide wing design (issue item 7): weighted lap times over several tracks, tracks in parallel.
+"""Season-wide wing design: weighted lap times over several tracks, tracks in parallel.
 
 Coarse grids (ds = 10 m), 2 tracks, a few evaluations: the point is that every back end takes the
 same solves in the same order and so gives the same numbers, and that inputs are checked.
@@ -148,7 +148,7 @@ def test_trials_start_from_the_accepted_iterate():
 def test_one_track_season_is_lap_optimal_newton():
     """With one track and weight 1 the season loop takes exactly lap_optimal_newton's steps."""
     r = season_optimum(["synthetic-3100"], backend="serial", ds=10.0, max_evals=4, progress=False)
-    with blas_threads(1):  # as every season evaluation runs (see ocp.blas)
+    with blas_threads(1):  # as every season evaluation runs (see winglap.ocp.solver.blas)
         ref = lap_optimal_newton(LapOCP(load_track("synthetic-3100"), 10.0), max_solves=4, progress=False)
     assert r.lap == ref.lap
     np.testing.assert_array_equal(r.theta, ref.theta)
@@ -218,8 +218,8 @@ def test_study_summary_and_files(tmp_path):
 
 
 def test_cli_wiring_runs_a_one_evaluation_season(tmp_path):
-    """The parser options and runner that ``winglap season`` uses (ocp.cli adds them as given in
-    studies.season.add_arguments), on one serial evaluation; JSON-serialisable summary."""
+    """The parser options and runner that ``winglap season`` uses (winglap.cli adds them as given in
+    winglap.studies.season.study.add_arguments), on one serial evaluation; JSON-serialisable summary."""
     import argparse
 
     from winglap.cli import _json_default

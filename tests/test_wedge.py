@@ -1,4 +1,4 @@
-"""The wedge study: L/D-max wing versus lap-optimal wing (issue: design studies)."""
+"""The wedge study: L/D-max wing versus lap-optimal wing."""
 import json
 
 import numpy as np
@@ -22,7 +22,7 @@ def test_ld_max_is_the_reference_optimum():
 
 
 def test_the_finding_on_synthetic_3100(wedge):
-    """SPEC 9 asks whether the lap-optimal wing differs from the L/D-max wing (higher CLA and CDA,
+    """The study asks whether the lap-optimal wing differs from the L/D-max wing (higher CLA and CDA,
     lower L/D, faster). On this model (seed-incar, no stall in the surrogate) it does, by seconds:
     this pins the finding so a regression is noticed."""
     _, s = wedge
@@ -116,7 +116,7 @@ def test_the_finding_reverses_on_the_high_speed_circuit(tmp_path):
 
 @pytest.mark.slow
 def test_the_finding_with_the_vortex_lattice_model(tmp_path):
-    """The wedge with ``--aero vlm`` (issue: higher-fidelity aero). Measured at ds=2: baseline
+    """The wedge with ``--aero vlm`` (the vortex-lattice wing). Measured at ds=2: baseline
     53.459 s, L/D-max wing 55.902 s (L/D 18.7, CLA 0.29), lap-optimal wing 45.459 s (CLA 3.34,
     CDA 0.95, L/D 3.5; every variable at a bound: the lattice has no stall either), 10.4 s faster
     than the L/D-max wing. Unlike seed-incar, the L/D-max vlm wing is slower than the baseline."""

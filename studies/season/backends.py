@@ -247,7 +247,7 @@ class DaskBackend(_Backend):
 def make_backend(jobs, backend: str | None = None, *, scheduler=None, n_workers: int | None = None,
                  placement: str | None = None) -> _Backend:
     """``backend`` None picks "dask" when a scheduler is given, else "processes".  ``placement``
-    None is "dynamic" for local processes (measured faster: see benchmarks/bench_season.py) and
+    None is "dynamic" for local processes (faster there: docs/studies.md) and
     "pinned" for dask and serial runs."""
     if backend is None:
         backend = "dask" if scheduler is not None else "processes"

@@ -80,7 +80,7 @@ class TrackEvaluator:
         t0 = time.perf_counter()
         self.job = job
         # the season spreads its tracks over the cores: unless asked to, a track's cold solves do
-        # not race their guesses on a second core (ocp.race), nor evaluate on more than one thread
+        # not race their guesses on a second core (winglap.ocp.solver.race), nor evaluate on more than one thread
         ipopt = job.ipopt or IpoptSettings()
         ipopt = dataclasses.replace(ipopt, race=False if ipopt.race is None else ipopt.race,
                                     threads=1 if ipopt.threads is None else ipopt.threads)

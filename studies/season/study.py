@@ -1,6 +1,6 @@
 """Season-wide wing: one rear wing for several tracks versus each track's own optimum.
 
-    python -m studies.season --tracks synthetic-3100,synthetic-power --weights 2,1 --out season-out
+    python -m winglap.studies.season --tracks synthetic-3100,synthetic-power --weights 2,1 --out season-out
     (or: winglap season --tracks ... [--weights ...] [--scheduler ADDR] [--ds M] [--json])
 
 Minimises the weighted mean lap time over the tracks (weights normalised to
@@ -41,7 +41,7 @@ def run_season(tracks, weights=None, out_dir: str | Path | None = "season-out", 
 
     ``tracks``: "T1,T2,..." or a list; ``weights``: "w1,w2,...", a list or None (equal);
     ``scheduler``: dask scheduler address (or Client); ``serial``: no worker processes;
-    ``placement``: "dynamic" or "pinned" (see :mod:`ocp.season`; default dynamic for local
+    ``placement``: "dynamic" or "pinned" (see :mod:`winglap.studies.season.backends`; default dynamic for local
     processes, pinned on dask).
     ``single=False`` skips the single-track optima and the cross table.
     """
@@ -232,7 +232,7 @@ def table(summary: dict) -> str:
 
 
 def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The ``season`` options (shared by ``winglap season`` and ``python -m studies.season``); no --json."""
+    """The ``season`` options (shared by ``winglap season`` and ``python -m winglap.studies.season``); no --json."""
     ap.add_argument("--tracks", required=True, metavar="T1,T2,...",
                     help="comma-separated bundled track names or CSV paths")
     ap.add_argument("--weights", default=None, metavar="w1,w2,...",

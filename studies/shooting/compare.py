@@ -1,12 +1,12 @@
 """OCP versus forward shooting on one track: lap times, where the time goes, speed traces, gradients.
 
-Library side of ``studies/compare_shooting.py``.  For a track and a design:
+Library side of :mod:`winglap.studies.shooting.study`.  For a track and a design:
 
-* the OCP (:class:`ocp.solve.LapOCP`): minimum lap time and multiplier gradient;
-* the shooting lap (:class:`ocp.shooting.ShootingLap`) on the centre line and on
+* the OCP (:class:`winglap.ocp.solver.lap.LapOCP`): minimum lap time and multiplier gradient;
+* the shooting lap (:class:`winglap.ocp.shooting.simulator.ShootingLap`) on the centre line and on
   the OCP's racing line: lap time and ``jax.grad``;
 * the open-loop replay of the OCP's controls (implicit trapezoid; RK4 open loop and with light feedback)
-  (:func:`ocp.shooting_replay.replay_ocp`);
+  (:func:`winglap.ocp.shooting.replay.replay_ocp`);
 * where the shooting lap loses time: the running time gap against the OCP as
   a function of s, split into corners and straights and into 100-m sectors;
 * gradient agreement: cosine similarity and sign agreement on the dominant

@@ -1,4 +1,4 @@
-"""The wedge results file (SPEC section 8): same keys as the original publication archive.
+"""The wedge results file: the same keys as the original publication archive.
 
 ``.npz`` with every number computed by this run (``placeholder_flag`` False):
 
