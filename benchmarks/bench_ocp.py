@@ -120,7 +120,7 @@ def main(argv=None):
         rows = []
         for ds in (4.0, 2.0, 1.0, 0.5):
             code = (f"import sys, time, resource; sys.path.insert(0, {str(ROOT)!r});"
-                    "from ocp.solve import LapOCP; from tracks import load_track;"
+                    "from winglap.ocp import LapOCP; from winglap.tracks import load_track;"
                     f"t0=time.perf_counter(); r=LapOCP(load_track('synthetic-3100'), ds={ds}).solve();"
                     # the parent's peak: VmHWM, not ru_maxrss (which keeps the RSS of this benchmark's
                     # process, forked before the exec, ~0.5 GB by now)
