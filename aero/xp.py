@@ -70,6 +70,8 @@ arctan2 = _dispatched("arctan2", "atan2")
 fmax = _dispatched("maximum", "fmax", "Element-wise maximum (non-smooth at a == b).")
 fmin = _dispatched("minimum", "fmin", "Element-wise minimum (non-smooth at a == b).")
 where = _dispatched("where", "if_else", "Element-wise selection ``cond ? a : b``.")
+
+
 def smooth_max0(x, eps):
     """Smooth max(x, 0) = (x + sqrt(x^2 + eps^2)) / 2; error <= eps/2, C-infinity."""
     return 0.5 * (x + sqrt(x * x + eps * eps))
@@ -78,6 +80,16 @@ def smooth_max0(x, eps):
 def smooth_min0(x, eps):
     """Smooth min(x, 0) = (x - sqrt(x^2 + eps^2)) / 2."""
     return 0.5 * (x - sqrt(x * x + eps * eps))
+
+
+def smooth_min(a, b, eps):
+    """Smooth min(a, b) = a - smooth_max0(a - b, eps); error <= eps/2."""
+    return a - smooth_max0(a - b, eps)
+
+
+def smooth_clip(x, lo, hi, eps):
+    """Smooth clip of x to [lo, hi] (lo < hi), C-infinity, exact far from the bounds."""
+    return lo + smooth_max0(x - lo, eps) - smooth_max0(x - hi, eps)
 
 
 def radians(deg):

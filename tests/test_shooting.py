@@ -12,7 +12,10 @@ import pytest
 from winglap.aero import get_model
 from winglap.ocp.car import qss, vehicle
 from winglap.ocp.car.params import default_car
-from winglap.ocp.shooting.simulator import RPM_LIMIT, ShootingLap, engine_force, reference_line, shoot_summary
+from winglap.ocp.shooting.line import reference_line
+from winglap.ocp.shooting.powertrain import RPM_LIMIT, engine_force
+from winglap.ocp.shooting.simulator import ShootingLap
+from winglap.ocp.shooting.summary import shoot_summary
 from winglap.ocp.shooting.bridge import external_wing, make_lap_time_ocp, numpy_wing
 from winglap.ocp.shooting.replay import LIGHT_FEEDBACK, replay_ocp
 from winglap.ocp.shooting.driver import cornering_speed, target_speed

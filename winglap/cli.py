@@ -177,7 +177,7 @@ def cmd_wedge(args) -> None:
 
 # -- shoot ----------------------------------------------------------------
 def cmd_shoot(args) -> None:
-    from winglap.ocp.shooting.simulator import shoot_summary
+    from winglap.ocp.shooting.summary import shoot_summary
 
     log(f"winglap shoot: {args.track}, JAX forward shooting (first call traces and compiles)")
     d = shoot_summary(args.track, args.design, reference=args.reference, model=args.aero)
