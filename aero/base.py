@@ -18,6 +18,19 @@ from .composition import CarAero, compose
 from .design import REAR_WING, DesignSpace, DesignVariable
 from .surrogate import WingAero
 
+#: The wing values every aero model returns, in this order: (name, unit, meaning).  ``x_CoP`` is
+#: the wing's dimensionless centre-of-pressure position (0.45 at the reference surrogate's
+#: baseline); it moves the car's front downforce share (:mod:`.composition`).
+WING_OUTPUT_TABLE = (
+    ("CLA", "m^2", "wing downforce coefficient times area (downforce positive)"),
+    ("CDA", "m^2", "wing drag coefficient times area"),
+    ("x_CoP", "-", "wing centre-of-pressure position"),
+)
+#: The names of the wing values, in the order of :meth:`AeroModel.evaluate` and of the NLP's
+#: parameters on the parameter route.
+WING_OUTPUT_NAMES = tuple(name for name, _, _ in WING_OUTPUT_TABLE)
+
+
 class AeroModel:
     """Base class: ``name``, ``space``, ``symbolic`` and :meth:`wing`."""
 
@@ -104,10 +117,11 @@ class AeroModel:
 
 
 #: The wing values as an NLP parameter "design": wide bounds, these are outputs of a solver.
-WING_OUTPUTS = DesignSpace((
-    DesignVariable("CLA", "m^2", -1.0e3, 0.0, 1.0e3, "wing downforce coefficient x area"),
-    DesignVariable("CDA", "m^2", -1.0e3, 0.0, 1.0e3, "wing drag coefficient x area"),
-    DesignVariable("x_CoP", "-", -1.0e3, 0.45, 1.0e3, "wing centre of pressure"),
+WING_OUTPUTS = DesignSpace(tuple(
+    DesignVariable(name, unit, -1.0e3, base, 1.0e3, doc)
+    for (name, unit, _), base, doc in zip(WING_OUTPUT_TABLE, (0.0, 0.0, 0.45),
+                                          ("wing downforce coefficient x area", "wing drag coefficient x area",
+                                           "wing centre of pressure"))
 ))
 
 

@@ -71,12 +71,12 @@ def main(argv=None):
         # -- the same Function objects, uncompiled ----------------------------------------
         lap = LapOCP(track, ds=a.ds)
         funs = {cf.name: cf.fun for cf in nlp_cfunctions(lap.tr, lap.derivatives)}
-        vm_opts = dict(lap._opts)
+        vm_opts = dict(lap.nlpsol_options)
         vm_opts.update(grad_f=funs["lap_grad_f"], jac_g=funs["lap_jac_g"], hess_lag=funs["lap_hess_lag"])
         vm = ca.nlpsol("lap_vm", "ipopt", funs["lap_fg"], vm_opts)
         solvers = {"compiled": comp.solver, "vm": vm, "lapocp": lap.solver}
         if a.with_ad:
-            ad_opts = {k: v for k, v in lap._opts.items() if k not in ("grad_f", "jac_g", "hess_lag")}
+            ad_opts = {k: v for k, v in lap.nlpsol_options.items() if k not in ("grad_f", "jac_g", "hess_lag")}
             solvers["casadi-ad"] = ca.nlpsol("lap_ad", "ipopt", lap.tr.nlp, ad_opts)
 
         theta = lap.space.baseline

@@ -77,7 +77,7 @@ def test_own_lam_p_equals_the_lagrangian_gradient_in_p(coarse):
     (what nlpsol's own lam_p is)."""
     ocp, r = coarse
     assert ocp.own_lam_p and r.iterations >= 1
-    for o in (ocp._opts, ocp._opts_serial):
+    for o in (ocp.evaluators.options, ocp.evaluators.options_serial):
         assert o["calc_lam_p"] is False and o["no_nlp_grad"] is True
     nlp, last = ocp.tr.nlp, ocp.last_solution
     lam = ca.MX.sym("lam_g", nlp["g"].shape[0])
@@ -98,7 +98,7 @@ def test_parameter_derivatives_equal_casadi_ad(coarse):
     L = tr.nlp["f"] + ca.dot(lam, tr.nlp["g"])
     ref = ca.Function("ref", [w, P, lam], [ca.jacobian(ca.gradient(L, w), P), ca.jacobian(tr.nlp["g"], P)])
     A, B = (ca.DM(m).full() for m in ref(x, p, lg))
-    Mx, Mg = ocp._sens._mixed(x, p, lg)
+    Mx, Mg = ocp.sensitivity().mixed_derivatives(x, p, lg)
     np.testing.assert_allclose(Mx, A, rtol=0, atol=1e-12 * np.abs(A).max())
     np.testing.assert_allclose(Mg, B, rtol=0, atol=1e-12 * np.abs(B).max())
 

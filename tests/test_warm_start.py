@@ -34,7 +34,7 @@ def test_tangent_predictor_is_second_order_accurate(s3100):
         for step in (d, d / 2):
             th = base.design.copy()
             th[REAR_WING.index(name)] += step
-            start, flips = ocp._predict(last, th)
+            start, flips = ocp.predicted_start(last, th)
             assert flips <= 1
             ref.solve(th, warm=ref_base)
             new = ref.last_solution

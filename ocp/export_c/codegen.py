@@ -36,17 +36,20 @@ import os
 import shlex
 import subprocess
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from winglap.aero import DEFAULT_LAP_MODEL, AeroModel, compose, get_model
+from winglap.aero.base import WING_OUTPUT_TABLE
 from winglap.aero.surrogate import WingAero
 
 from winglap.ocp.car.params import CarParams, default_car
-from winglap.ocp.nlp.transcription import CONTROL_NAMES, PATH_NAMES, STATE_NAMES, U_SCALE, X_SCALE, node_function
+from winglap.ocp.nlp.layout import (CONTROL_NAMES, CONTROLS, N_CAR_AERO, N_CONTROLS, N_PATH, N_STATES, NODE_ROWS,
+                                    NODE_VARS, PATH, STATE_NAMES, STATES, U_SCALE, X_SCALE, n_rows, n_variables)
+from winglap.ocp.nlp.transcription import node_function
 
 #: bump when the generated C changes for reasons the sources do not show
 GENERATOR_VERSION = 1
@@ -55,17 +58,9 @@ PREFIX = "winglap"
 CS = "cs"  # infix of the raw CasADi-API functions: winglap_cs_<name>
 
 # -- metadata: names, units and meaning of every input/output element ---------
-STATE = (
-    ("n", "m", "lateral offset from the reference line, positive to the left"),
-    ("xi", "rad", "heading error relative to the reference line"),
-    ("vx", "m/s", "longitudinal body velocity"),
-    ("vy", "m/s", "lateral body velocity, positive to the left"),
-    ("r", "rad/s", "yaw rate, positive to the left"),
-)
-CONTROL = (
-    ("delta", "rad", "road-wheel steer angle, positive to the left"),
-    ("Fx", "N", "longitudinal force command (> 0 drives the rear axle, < 0 brakes by the brake balance)"),
-)
+STATE = tuple((q.name, q.unit, q.doc) for q in STATES)
+CONTROL = tuple((q.name, q.unit, q.doc) for q in CONTROLS)
+PATH_ROWS = tuple((q.name, q.unit, q.doc) for q in PATH)
 DXDS = (
     ("dn_ds", "m/m", "d n / d s"),
     ("dxi_ds", "rad/m", "d xi / d s"),
@@ -73,16 +68,7 @@ DXDS = (
     ("dvy_ds", "1/s", "d vy / d s"),
     ("dr_ds", "rad/(s m)", "d r / d s"),
 )
-PATH = (
-    ("ellipse_front", "-", "front-axle friction-ellipse use (feasible <= 1)"),
-    ("ellipse_rear", "-", "rear-axle friction-ellipse use (feasible <= 1)"),
-    ("power", "-", "wheel power / wheel power limit (feasible <= 1)"),
-)
-WING = (
-    ("CLA", "m^2", "wing downforce coefficient times area (downforce positive)"),
-    ("CDA", "m^2", "wing drag coefficient times area"),
-    ("x_CoP", "-", "wing centre-of-pressure position (SPEC 3)"),
-)
+WING = WING_OUTPUT_TABLE
 CAR = (
     ("CLA_car", "m^2", "whole-car downforce coefficient times area (rest of car + wing)"),
     ("CDA_car", "m^2", "whole-car drag coefficient times area"),
@@ -90,10 +76,6 @@ CAR = (
 )
 KAPPA = (("kappa", "1/m", "curvature of the reference line at the node, positive turning left"),)
 DTDS = (("dt_ds", "s/m", "time per unit arc length, 1 / (ds/dt)"),)
-
-assert tuple(n for n, *_ in STATE) == STATE_NAMES
-assert tuple(n for n, *_ in CONTROL) == CONTROL_NAMES
-assert tuple(n for n, *_ in PATH) == PATH_NAMES
 
 
 class CompilerError(RuntimeError):
@@ -222,12 +204,12 @@ def aero_cfunctions(model: AeroModel, car: CarParams) -> list[CFunction]:
     wing = model.casadi_function()(th)
     carv = compose(WingAero(wing[0], wing[1], wing[2]))
     car_aero = ca.vertcat(carv.CLA, carv.CDA, carv.beta_f)
-    x, u, kap = ca.SX.sym("x", 5), ca.SX.sym("u", 2), ca.SX.sym("kappa")
+    x, u, kap = ca.SX.sym("x", N_STATES), ca.SX.sym("u", N_CONTROLS), ca.SX.sym("kappa")
     dx, path, dt_ds = node_function(car)(x, u, kap, car_aero)
     theta = _theta_port(model)
     xs, us, ks = Port("x", "node state", STATE), Port("u", "node control", CONTROL), Port("kappa", "track curvature", KAPPA)
     out_dx, out_path, out_dt = (Port("dx_ds", "state derivative with respect to arc length s", DXDS),
-                                Port("path", "path-constraint values, each feasible <= 1", PATH),
+                                Port("path", "path-constraint values, each feasible <= 1", PATH_ROWS),
                                 Port("dt_ds", "time per unit arc length", DTDS))
     wing_out = Port("aero", "wing aero", WING)
     cs = lambda n: f"{PREFIX}_{CS}_{n}"  # noqa: E731
@@ -253,7 +235,7 @@ def aero_cfunctions(model: AeroModel, car: CarParams) -> list[CFunction]:
                               [dx] + [ca.densify(ca.jacobian(dx, v)) for v in (x, u, kap, th)],
                               ["x", "u", "kappa", "theta"], ["dx_ds", "A", "B", "dkappa", "dtheta"]),
                   f'Jacobians of the "{model.name}" node dynamics dx/ds', [xs, us, ks, theta],
-                  [out_dx, _jac_port("A", DXDS, "x", 5, "dx_ds"), _jac_port("B", DXDS, "u", 2, "dx_ds"),
+                  [out_dx, _jac_port("A", DXDS, "x", N_STATES, "dx_ds"), _jac_port("B", DXDS, "u", N_CONTROLS, "dx_ds"),
                    _jac_port("dkappa", DXDS, "kappa", 1, "dx_ds"), _jac_port("dtheta", DXDS, "theta", nd, "dx_ds")]),
     ]
 
@@ -261,7 +243,8 @@ def aero_cfunctions(model: AeroModel, car: CarParams) -> list[CFunction]:
 def node_cfunctions(car: CarParams) -> list[CFunction]:
     """The model-independent node: ``(x, u, kappa, aero[3]) -> (dx/ds, path, dt/ds)`` and its Jacobians."""
     node = node_function(car)
-    x, u, kap, a = ca.SX.sym("x", 5), ca.SX.sym("u", 2), ca.SX.sym("kappa"), ca.SX.sym("aero", 3)
+    x, u, kap, a = (ca.SX.sym("x", N_STATES), ca.SX.sym("u", N_CONTROLS), ca.SX.sym("kappa"),
+                    ca.SX.sym("aero", N_CAR_AERO))
     dx, path, dt_ds = node(x, u, kap, a)
     ins = [Port("x", "node state", STATE), Port("u", "node control", CONTROL), Port("kappa", "track curvature", KAPPA),
            Port("aero", "whole-car aero (e.g. the output of car_aero_<model>)", CAR)]
@@ -270,35 +253,36 @@ def node_cfunctions(car: CarParams) -> list[CFunction]:
         CFunction("vehicle_node", ca.Function(f"{PREFIX}_{CS}_vehicle_node", [x, u, kap, a], [dx, path, dt_ds],
                                               ["x", "u", "kappa", "aero"], ["dx_ds", "path", "dt_ds"]),
                   "one node of the lap in the arc-length domain for given whole-car aero (any wing model)",
-                  ins, [out_dx, Port("path", "path-constraint values, each feasible <= 1", PATH),
+                  ins, [out_dx, Port("path", "path-constraint values, each feasible <= 1", PATH_ROWS),
                         Port("dt_ds", "time per unit arc length", DTDS)]),
         CFunction("vehicle_node_jac",
                   ca.Function(f"{PREFIX}_{CS}_vehicle_node_jac", [x, u, kap, a],
                               [dx] + [ca.densify(ca.jacobian(dx, v)) for v in (x, u, kap, a)],
                               ["x", "u", "kappa", "aero"], ["dx_ds", "A", "B", "dkappa", "daero"]),
                   "Jacobians of the node dynamics dx/ds for given whole-car aero", ins,
-                  [out_dx, _jac_port("A", DXDS, "x", 5, "dx_ds"), _jac_port("B", DXDS, "u", 2, "dx_ds"),
-                   _jac_port("dkappa", DXDS, "kappa", 1, "dx_ds"), _jac_port("daero", DXDS, "aero", 3, "dx_ds")]),
+                  [out_dx, _jac_port("A", DXDS, "x", N_STATES, "dx_ds"), _jac_port("B", DXDS, "u", N_CONTROLS, "dx_ds"),
+                   _jac_port("dkappa", DXDS, "kappa", 1, "dx_ds"), _jac_port("daero", DXDS, "aero", N_CAR_AERO, "dx_ds")]),
     ]
 
 
 def _nlp_ports(tr) -> dict:
     N = tr.N
-    scale = ", ".join(f"{n}/{s:g}" for n, s in zip(STATE_NAMES + CONTROL_NAMES, np.r_[X_SCALE, U_SCALE]))
-    xdoc = (f"decision vector, node-major and scaled to order one: x[7*k + j] for node k = 0..{N - 1} "
+    scale = ", ".join(f"{q.name}/{q.scale:g}" for q in STATES + CONTROLS)
+    xdoc = (f"decision vector, node-major and scaled to order one: x[{NODE_VARS}*k + j] for node k = 0..{N - 1} "
             f"(s = k*h) is element j of [{scale}]")
-    gdoc = (f"constraints, node-major: g[8*k + j], j = 0..4 the trapezoidal defects of (n, xi, vx, vy, r) "
-            f"scaled like x between node k and node (k+1) mod N (= 0), j = 5..7 the path constraints "
-            f"(ellipse_front, ellipse_rear, power) <= 1 at node k")
+    gdoc = (f"constraints, node-major: g[{NODE_ROWS}*k + j], j = 0..{N_STATES - 1} the trapezoidal defects of "
+            f"({', '.join(STATE_NAMES)}) scaled like x between node k and node (k+1) mod N (= 0), "
+            f"j = {N_STATES}..{NODE_ROWS - 1} the path constraints ({', '.join(q.name for q in PATH)}) <= 1 at node k")
+    nx, ng = n_variables(N), n_rows(N)
     return {
-        "x": Port("x", xdoc, (), (7 * N, 1)),
+        "x": Port("x", xdoc, (), (nx, 1)),
         "p": Port("p", "the design theta (15), physical units, in the order of theta above", (), (tr.n_design, 1)),
         "f": Port("f", f"objective J = T / T_ref + R: lap time T [s] over T_ref = {tr.T_ref:g} s plus the "
                        f"control-rate regularisation R = {tr.reg[0]:g} sum (d delta)^2 + {tr.reg[1]:g} sum (d Fx)^2 "
                        f"(scaled controls, periodic differences)", (), (1, 1)),
-        "g": Port("g", gdoc, (), (8 * N, 1)),
+        "g": Port("g", gdoc, (), (ng, 1)),
         "lam_f": Port("lam_f", "multiplier of the objective (1 for the plain Lagrangian)", (), (1, 1)),
-        "lam_g": Port("lam_g", "constraint multipliers, same order as g", (), (8 * N, 1)),
+        "lam_g": Port("lam_g", "constraint multipliers, same order as g", (), (ng, 1)),
     }
 
 
@@ -312,7 +296,7 @@ def nlp_cfunctions(tr, derivs: dict) -> list[CFunction]:
     x, p, f, g = tr.nlp["x"], tr.nlp["p"], tr.nlp["f"], tr.nlp["g"]
     fg = ca.Function(f"{PREFIX}_lap_fg", [x, p], [f, g], ["x", "p"], ["f", "g"])
     adj = fg.reverse(1)  # adj1_winglap_lap_fg: what CasADi's external loader uses for reverse mode (lam_p)
-    N = tr.N
+    nx, ng = n_variables(tr.N), n_rows(tr.N)
     out = [
         CFunction("lap_fg", fg, "objective and constraints (the NLP oracle)", [P["x"], P["p"]], [P["f"], P["g"]],
                   wrapper=False, c_name=fg.name()),
@@ -321,9 +305,9 @@ def nlp_cfunctions(tr, derivs: dict) -> list[CFunction]:
                   "grad_x L and adj_p = grad_p L of L = lam_f f + lam_g' g; the parametric sensitivity of the "
                   "optimum is lam_p = -adj_p (CasADi's convention)",
                   [P["x"], P["p"], Port("out_f", "unused (value of f)", (), (1, 1)),
-                   Port("out_g", "unused (value of g)", (), (8 * N, 1)),
-                   Port("adj_f", "seed on f (lam_f)", (), (1, 1)), Port("adj_g", "seed on g (lam_g)", (), (8 * N, 1))],
-                  [Port("adj_x", "grad_x L", (), (7 * N, 1)), Port("adj_p", "grad_p L", (), (tr.n_design, 1))],
+                   Port("out_g", "unused (value of g)", (), (ng, 1)),
+                   Port("adj_f", "seed on f (lam_f)", (), (1, 1)), Port("adj_g", "seed on g (lam_g)", (), (ng, 1))],
+                  [Port("adj_x", "grad_x L", (), (nx, 1)), Port("adj_p", "grad_p L", (), (tr.n_design, 1))],
                   wrapper=False, c_name=adj.name()),
         CFunction("lap_f", ca.Function(f"{PREFIX}_lap_f", [x, p], [f], ["x", "p"], ["f"]), "objective",
                   [P["x"], P["p"]], [P["f"]], wrapper=False, c_name=f"{PREFIX}_lap_f"),
@@ -332,14 +316,14 @@ def nlp_cfunctions(tr, derivs: dict) -> list[CFunction]:
     ]
     docs = {
         "grad_f": ("objective and its gradient (what Ipopt calls; hand-assembled from per-node functions)",
-                   [P["x"], P["p"]], [P["f"], Port("grad_f_x", "gradient of f with respect to x, dense", (), (7 * N, 1))]),
+                   [P["x"], P["p"]], [P["f"], Port("grad_f_x", "gradient of f with respect to x, dense", (), (nx, 1))]),
         "jac_g": ("constraints and their sparse Jacobian (what Ipopt calls)", [P["x"], P["p"]],
                   [P["g"], Port("jac_g_x", "d g / d x, sparse CCS; pattern from winglap_lap_jac_g_sparsity_out(1)",
-                                (), (8 * N, 7 * N))]),
+                                (), (ng, nx))]),
         "hess_lag": ("upper triangle of the Hessian of the Lagrangian lam_f f + lam_g' g with respect to x (what "
                      "Ipopt calls)", [P["x"], P["p"], P["lam_f"], P["lam_g"]],
                      [Port("triu_hess_gamma_x_x", "upper triangle, sparse CCS; pattern from "
-                           "winglap_lap_hess_lag_sparsity_out(0)", (), (7 * N, 7 * N))]),
+                           "winglap_lap_hess_lag_sparsity_out(0)", (), (nx, nx))]),
     }
     for key, fun in derivs.items():
         if not isinstance(fun, ca.Function):
@@ -471,8 +455,8 @@ def _write(path: Path, text: str, written: dict, key: str) -> None:
 def _aero_api(models: list[AeroModel], cfuns: dict, car: CarParams, out: Path, written: dict) -> None:
     """winglap.h (documentation, wrapper declarations, model table) and winglap_aero.c (definitions)."""
     space = models[0].space
-    nd = len(space)
-    decls, defs, docs = [], [], []
+    nd, nx, nu = len(space), N_STATES, N_CONTROLS
+    defs, docs = [], []
     for name, cf in cfuns.items():
         d, b = _wrapper_c(cf)
         docs.append((cf, d))
@@ -489,9 +473,9 @@ def _aero_api(models: list[AeroModel], cfuns: dict, car: CarParams, out: Path, w
         "",
         f"theta ({nd}): the wing design vector, physical units, in this order:",
         *tdoc,
-        "x (5): the node state, in this order:",
+        f"x ({N_STATES}): the node state, in this order:",
         *xdoc,
-        "u (2): the node control:",
+        f"u ({N_CONTROLS}): the node control:",
         *udoc,
         "kappa: the track curvature at the node [1/m], positive turning left.",
         "",
@@ -501,7 +485,7 @@ def _aero_api(models: list[AeroModel], cfuns: dict, car: CarParams, out: Path, w
     ]
     lines = [_comment(head), f"#ifndef WINGLAP_H\n#define WINGLAP_H\n", '#include "winglap_aero_cs.h"\n',
              "#ifdef __cplusplus\nextern \"C\" {\n#endif\n",
-             f"#define WINGLAP_N_THETA {nd}\n#define WINGLAP_NX 5\n#define WINGLAP_NU 2\n"]
+             f"#define WINGLAP_N_THETA {nd}\n#define WINGLAP_NX {N_STATES}\n#define WINGLAP_NU {N_CONTROLS}\n"]
     for cf, d in docs:
         lines.append(_comment([ln.replace(cf.c_name, f"{PREFIX}_{cf.name}", 1) if k == 0 else ln
                                for k, ln in enumerate(function_doc(cf))]) + d + "\n")
@@ -516,10 +500,11 @@ def _aero_api(models: list[AeroModel], cfuns: dict, car: CarParams, out: Path, w
         f"  int (*wing_aero)(const double theta[{nd}], double aero[3]);\n"
         f"  int (*wing_aero_jac)(const double theta[{nd}], double aero[3], double jac[{3 * nd}]);\n"
         f"  int (*car_aero)(const double theta[{nd}], double car[3]);\n"
-        f"  int (*car_node)(const double x[5], const double u[2], double kappa, const double theta[{nd}],\n"
-        "                  double dx_ds[5], double path[3], double* dt_ds);\n"
-        f"  int (*car_node_jac)(const double x[5], const double u[2], double kappa, const double theta[{nd}],\n"
-        f"                      double dx_ds[5], double A[25], double B[10], double dkappa[5], double dtheta[{5 * nd}]);\n"
+        f"  int (*car_node)(const double x[{nx}], const double u[{nu}], double kappa, const double theta[{nd}],\n"
+        f"                  double dx_ds[{nx}], double path[{N_PATH}], double* dt_ds);\n"
+        f"  int (*car_node_jac)(const double x[{nx}], const double u[{nu}], double kappa, const double theta[{nd}],\n"
+        f"                      double dx_ds[{nx}], double A[{nx * nx}], double B[{nx * nu}], double dkappa[{nx}], "
+        f"double dtheta[{nx * nd}]);\n"
         "} winglap_model;\n\n"
         "extern const winglap_model winglap_models[];\n"
         "extern const int winglap_n_models;\n"
@@ -551,14 +536,13 @@ def nlp_sources(tr, derivs: dict, out_dir: str | Path, *, title: str = "", space
     t0 = time.perf_counter()
     cfuns = nlp_cfunctions(tr, derivs)
     pre = [f"winglap_lap_cs.h -- the lap NLP{title}: N = {tr.N} nodes, h = {tr.h:.17g} m, "
-           f"{7 * tr.N} variables, {8 * tr.N} constraints, {tr.n_design} parameters.",
+           f"{n_variables(tr.N)} variables, {n_rows(tr.N)} constraints, {tr.n_design} parameters.",
            "Generated by ocp/export_c.py from the CasADi functions Ipopt is given in ocp/solve.py.", "",
-           *CS_API_DOC, "", "x: the decision vector, per node k (node-major, x[7*k + j]), j =",
-           *[f"  {j} {n} / {sc:g} [{u}]  {d}" for j, ((n, u, d), sc) in enumerate(zip(STATE + CONTROL,
-                                                                                   np.r_[X_SCALE, U_SCALE]))],
-           "g: the constraints, per node k (g[8*k + j]), j =",
+           *CS_API_DOC, "", f"x: the decision vector, per node k (node-major, x[{NODE_VARS}*k + j]), j =",
+           *[f"  {j} {q.name} / {q.scale:g} [{q.unit}]  {q.doc}" for j, q in enumerate(STATES + CONTROLS)],
+           f"g: the constraints, per node k (g[{NODE_ROWS}*k + j]), j =",
            *[f"  {j} defect of {n} (scaled like x; = 0)" for j, n in enumerate(STATE_NAMES)],
-           *[f"  {5 + j} {n} [{u}] {d}" for j, (n, u, d) in enumerate(PATH)]]
+           *[f"  {N_STATES + j} {q.name} [{q.unit}] {q.doc}" for j, q in enumerate(PATH)]]
     if space is not None:
         pre += [f"p = theta ({len(space)}): the wing design vector, physical units, in this order:", *theta_table(space)]
     c, h = codegen(cfuns, f"{PREFIX}_lap_cs", out, pre)
@@ -589,7 +573,7 @@ def _nlp_data(ocp, out: Path, written: dict, nlp_info: dict) -> None:
     N = tr.N
     hdr = (f"#ifndef WINGLAP_LAP_H\n#define WINGLAP_LAP_H\n{_comment(pre)}"
            '#include "winglap_lap_cs.h"\n#ifdef __cplusplus\nextern "C" {\n#endif\n'
-           f"#define WINGLAP_LAP_N {N}\n#define WINGLAP_LAP_NX {7 * N}\n#define WINGLAP_LAP_NG {8 * N}\n"
+           f"#define WINGLAP_LAP_N {N}\n#define WINGLAP_LAP_NX {n_variables(N)}\n#define WINGLAP_LAP_NG {n_rows(N)}\n"
            f"#define WINGLAP_LAP_NP {tr.n_design}\n"
            "extern const char* const winglap_lap_track;  /* track name */\n"
            "extern const char* const winglap_lap_model;  /* aero model name */\n"
@@ -597,13 +581,15 @@ def _nlp_data(ocp, out: Path, written: dict, nlp_info: dict) -> None:
            "extern const double winglap_lap_h;           /* grid step [m] */\n"
            "extern const double winglap_lap_T_ref;       /* objective scale [s]: f = T/T_ref + R */\n"
            "extern const double winglap_lap_reg[2];      /* regularisation weights (delta, Fx) */\n"
-           "extern const double winglap_lap_x_scale[5];  /* physical state = scaled * x_scale (n, xi, vx, vy, r) */\n"
-           "extern const double winglap_lap_u_scale[2];  /* physical control = scaled * u_scale (delta, Fx) */\n"
+           f"extern const double winglap_lap_x_scale[{N_STATES}];  /* physical state = scaled * x_scale "
+           f"({', '.join(STATE_NAMES)}) */\n"
+           f"extern const double winglap_lap_u_scale[{N_CONTROLS}];  /* physical control = scaled * u_scale "
+           f"({', '.join(CONTROL_NAMES)}) */\n"
            f"extern const double winglap_lap_s[{N}];      /* arc length of node k [m] */\n"
            f"extern const double winglap_lap_kappa[{N}];  /* curvature at node k [1/m] */\n"
-           f"extern const double winglap_lap_lbx[{7 * N}], winglap_lap_ubx[{7 * N}];  /* scaled, node-major */\n"
-           f"extern const double winglap_lap_lbg[{8 * N}], winglap_lap_ubg[{8 * N}];  /* -INFINITY where unbounded */\n"
-           f"extern const double winglap_lap_x0[{7 * N}];   /* initial guess at theta = winglap_lap_theta0 */\n"
+           f"extern const double winglap_lap_lbx[{n_variables(N)}], winglap_lap_ubx[{n_variables(N)}];  /* scaled, node-major */\n"
+           f"extern const double winglap_lap_lbg[{n_rows(N)}], winglap_lap_ubg[{n_rows(N)}];  /* -INFINITY where unbounded */\n"
+           f"extern const double winglap_lap_x0[{n_variables(N)}];   /* initial guess at theta = winglap_lap_theta0 */\n"
            f"extern const double winglap_lap_theta0[{tr.n_design}];  /* baseline design */\n"
            "#ifdef __cplusplus\n}\n#endif\n#endif /* WINGLAP_LAP_H */\n")
     _write(out / "winglap_lap.h", hdr, written, "lap_header")

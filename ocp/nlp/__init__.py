@@ -1,8 +1,14 @@
-"""The lap NLP: direct collocation over arc length and its hand-assembled derivatives.
+"""The lap NLP: its node layout, direct collocation over arc length and its hand-assembled
+derivatives.
 """
 from winglap._lazy import exports
 
 _EXPORTS = {
+    "STATES": ".layout",
+    "CONTROLS": ".layout",
+    "PATH": ".layout",
+    "NODE_VARS": ".layout",
+    "NODE_ROWS": ".layout",
     "Transcription": ".transcription",
     "transcribe": ".transcription",
     "node_function": ".transcription",

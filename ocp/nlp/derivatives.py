@@ -30,9 +30,14 @@ import casadi as ca
 
 import numpy as np
 
-from winglap.ocp.nlp.transcription import U_SCALE, X_SCALE, Transcription, node_function
+from winglap.ocp.nlp.layout import (CONTROL_VARS, DELTA, FX, N_CAR_AERO, N_PATH, N_STATES, NODE_ROWS,
+                                    NODE_VARS, PATH_ROWS, STATE_VARS, U_SCALE, X_SCALE, design_offset,
+                                    n_rows, n_variables, row_index, var_index)
+from winglap.ocp.nlp.transcription import Transcription, node_function
 
-SCALE = np.r_[X_SCALE, U_SCALE]
+#: entries of a node's Jacobian blocks: the defects' (states x variables) and the path rows'
+N_DEFECT_JAC = N_STATES * NODE_VARS
+N_PATH_JAC = N_PATH * NODE_VARS
 
 
 def _ccs(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray):
@@ -47,25 +52,25 @@ def _ccs(nrow: int, ncol: int, rows: np.ndarray, cols: np.ndarray):
 def _node_lagrangian(tr: Transcription, car):
     """The per-node SX pieces both NLP variants differentiate.
 
-    Node k's share of the Lagrangian in its scaled variables ``z`` (7):
+    Node k's share of the Lagrangian in its scaled variables ``z`` (``NODE_VARS``):
     ``sigma (c + reg) + mu . path - h/2 lam . fs`` with ``lam`` the sum of the
     defect multipliers of intervals k and k-1 (``fs`` enters both).
     Returns ``(z, kappa, aero, fs, path, c, sigma, lam, mu, L_k, hess_z L_k, triu)``.
     """
     node = node_function(car)
-    z = ca.SX.sym("z", 7)
+    z = ca.SX.sym("z", NODE_VARS)
     kap = ca.SX.sym("kappa")
-    aero = ca.SX.sym("aero", 3)
-    dx, path, dt_ds = node(z[:5] * X_SCALE, z[5:] * U_SCALE, kap, aero)
+    aero = ca.SX.sym("aero", N_CAR_AERO)
+    dx, path, dt_ds = node(z[STATE_VARS] * X_SCALE, z[CONTROL_VARS] * U_SCALE, kap, aero)
     fs = dx / X_SCALE
     c = tr.h * dt_ds / tr.T_ref
     sigma = ca.SX.sym("sigma")
-    lam = ca.SX.sym("lam", 5)
-    mu = ca.SX.sym("mu", 3)
+    lam = ca.SX.sym("lam", N_STATES)
+    mu = ca.SX.sym("mu", N_PATH)
     r0, r1 = tr.reg
-    Lk = sigma * (c + 2 * r0 * z[5] ** 2 + 2 * r1 * z[6] ** 2) + ca.dot(mu, path) - 0.5 * tr.h * ca.dot(lam, fs)
+    Lk = sigma * (c + 2 * r0 * z[DELTA] ** 2 + 2 * r1 * z[FX] ** 2) + ca.dot(mu, path) - 0.5 * tr.h * ca.dot(lam, fs)
     Hk = ca.hessian(Lk, z)[0]
-    triu = [(i, j) for j in range(7) for i in range(j + 1)]
+    triu = [(i, j) for j in range(NODE_VARS) for i in range(j + 1)]
     return z, kap, aero, fs, path, c, sigma, lam, mu, Lk, Hk, triu
 
 
@@ -128,7 +133,6 @@ def nlp_derivative_builder(tr: Transcription, car) -> Callable[[int], dict]:
     N, h = tr.N, tr.h
     A = _Assembly(N)
     mapped = A.map
-    r0, r1 = tr.reg
     z, kap, aero, fs, path, c, sigma, lam, mu, Lk, Hk, triu = _node_lagrangian(tr, car)
     f_grad = ca.Function("node_grad", [z, kap, aero], [c, ca.gradient(c, z)]).expand()
     f_jac = ca.Function("node_jac", [z, kap, aero],
@@ -136,94 +140,62 @@ def nlp_derivative_builder(tr: Transcription, car) -> Callable[[int], dict]:
     f_hess = ca.Function("node_hess", [z, kap, aero, sigma, lam, mu],
                          [ca.vertcat(*[Hk[i, j] for i, j in triu])]).expand()
 
-    w = ca.MX.sym("x", 7 * N)
+    w = ca.MX.sym("x", n_variables(N))
     p = ca.MX.sym("p", tr.n_design)
     aero_p = ca.substitute(tr.aero, tr.nlp["p"], p)
-    W = ca.reshape(w, 7, N)
+    W = ca.reshape(w, NODE_VARS, N)
     K = ca.DM(tr.kappa).T
-    k = np.arange(N)
-    nxt = (k + 1) % N
-
-    def shift_left(M):  # column k+1 at k
-        return ca.horzcat(M[:, 1:], M[:, 0])
-
-    def shift_right(M):  # column k-1 at k
-        return ca.horzcat(M[:, -1], M[:, :-1])
 
     # --- objective and gradient -------------------------------------------
     cval, cgrad = mapped(f_grad)(W, K, aero_p)
-    D = shift_left(W[5:, :]) - W[5:, :]
-    f = ca.sum2(cval) + r0 * ca.sumsqr(D[0, :]) + r1 * ca.sumsqr(D[1, :])
-    G = cgrad + ca.vertcat(ca.MX(5, N), -2 * ca.DM([r0, r1]) * (D - shift_right(D)))
+    f, G = _objective(W, cval, cgrad, tr.reg)
     grad_f = A.function("nlp_grad_f", [w, p], [f, ca.densify(ca.vec(G))], ["x", "p"], ["f", "grad_f_x"])
 
     # --- constraints and Jacobian -----------------------------------------
     fsv, pathv, Av, Bv = mapped(f_jac)(W, K, aero_p)
-    defect = shift_left(W[:5, :]) - W[:5, :] - 0.5 * h * (fsv + shift_left(fsv))
-    g = ca.vec(ca.vertcat(defect, pathv))
-    E = np.zeros((5, 7))
-    E[:5, :5] = np.eye(5)
-    Ev = ca.DM(E.ravel(order="F"))
-    D0 = -Ev - 0.5 * h * Av
-    D1 = Ev - 0.5 * h * shift_left(Av)
-    vals = ca.vec(ca.densify(ca.vertcat(D0, D1, Bv)))
-    e35 = np.arange(35)
-    e21 = np.arange(21)
-    rows = np.concatenate([
-        (8 * k[:, None] + e35 % 5), (8 * k[:, None] + e35 % 5), (8 * k[:, None] + 5 + e21 % 3)], axis=1)
-    cols = np.concatenate([
-        (7 * k[:, None] + e35 // 5), (7 * nxt[:, None] + e35 // 5), (7 * k[:, None] + e21 // 3)], axis=1)
-    spJ, permJ = _ccs(8 * N, 7 * N, rows.ravel(), cols.ravel())
+    g, vals = _constraints(W, fsv, pathv, Av, Bv, h)
+    rows, cols = _jacobian_pattern(N)
+    spJ, permJ = _ccs(n_rows(N), n_variables(N), rows, cols)
     J = ca.sparsity_cast(vals[permJ.tolist()], spJ)
     jac_g = A.function("nlp_jac_g", [w, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
 
     # --- Lagrangian Hessian (upper triangle) ---------------------------------
     lam_f = ca.MX.sym("lam_f")
-    lam_g = ca.MX.sym("lam_g", 8 * N)
-    Lg = ca.reshape(lam_g, 8, N)
-    lam_d = Lg[:5, :]
-    hv = mapped(f_hess)(W, K, aero_p, lam_f, lam_d + shift_right(lam_d), Lg[5:, :])
-    ti = np.array([i for i, _ in triu])
-    tj = np.array([j for _, j in triu])
-    hrows = [7 * k[:, None] + ti]
-    hcols = [7 * k[:, None] + tj]
-    hvals = [ca.vec(ca.densify(hv))]
-    for idx, r in ((5, r0), (6, r1)):
-        if r:
-            a, b = 7 * k + idx, 7 * nxt + idx
-            hrows.append(np.minimum(a, b)[:, None])
-            hcols.append(np.maximum(a, b)[:, None])
-            hvals.append(ca.repmat(-2 * r * lam_f, N, 1))
-    spH, permH = _ccs(7 * N, 7 * N, np.concatenate([r.ravel() for r in hrows]),
-                      np.concatenate([c.ravel() for c in hcols]))
+    lam_g = ca.MX.sym("lam_g", n_rows(N))
+    Lg = ca.reshape(lam_g, NODE_ROWS, N)
+    lam_d = Lg[:N_STATES, :]
+    hv = mapped(f_hess)(W, K, aero_p, lam_f, lam_d + shift_right(lam_d), Lg[PATH_ROWS, :])
+    hrows, hcols, hvals = _hessian_blocks(N, triu, hv, tr.reg, lam_f)
+    spH, permH = _ccs(n_variables(N), n_variables(N), np.concatenate(hrows), np.concatenate(hcols))
     H = ca.sparsity_cast(ca.vertcat(*hvals)[permH.tolist()], spH)
     hess_lag = A.function("nlp_hess_l", [w, p, lam_f, lam_g], [H],
                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
     # --- parameter derivatives (for the sensitivity of the solution) ---------
-    # p enters only through the 3 car-aero values a(p): d(grad_x L)/dp = d(grad_x L)/da . da/dp
-    node_args = (W, K, aero_p, lam_f, lam_d + shift_right(lam_d), Lg[5:, :])
+    # p enters only through the car-aero values a(p): d(grad_x L)/dp = d(grad_x L)/da . da/dp
+    node_args = (W, K, aero_p, lam_f, lam_d + shift_right(lam_d), Lg[PATH_ROWS, :])
     mixed = [ca.jacobian(ca.gradient(Lk, z), aero), ca.jacobian(fs, aero), ca.jacobian(path, aero)]
     # the gradient's node function has only the mixed derivatives (the design Hessian's, below, more)
     Lk_a = ca.Function("node_Lxa", [z, kap, aero, sigma, lam, mu], mixed).expand()
     Lxa, fsa, patha = mapped(Lk_a)(*node_args)
-    # mapped outputs are horizontally stacked (rows x 3N); node k occupies columns 3k..3k+2
-    Lxa = ca.reshape(ca.densify(Lxa), 7, 3 * N)
-    ga = ca.vertcat(-0.5 * h * (ca.densify(fsa) + shift_left_blocks(ca.densify(fsa), 3)), ca.densify(patha))
+    # mapped outputs are horizontally stacked (rows x N_CAR_AERO*N); node k's block is its k-th
+    Lxa = ca.reshape(ca.densify(Lxa), NODE_VARS, N_CAR_AERO * N)
+    ga = ca.vertcat(-0.5 * h * (ca.densify(fsa) + shift_left(ca.densify(fsa), N_CAR_AERO)),
+                    ca.densify(patha))
     a_p = ca.jacobian(aero_p, p)
     dp = A.function("nlp_dp", [w, p, lam_f, lam_g], [Lxa, ga, a_p],
                     ["x", "p", "lam_f", "lam_g"], ["Lxa", "ga", "a_p"])
 
     def build_dpp(threads: int) -> ca.Function:
         # second derivative of the Lagrangian in p: a_p' L_aa a_p + sum_i L_a_i hess(a_i).  Only the
-        # design Hessian needs it, and the Hessians of a large aero model (vlm: ~5 s) are costly to
-        # build, so it is built on first use
+        # design Hessian needs it, and the Hessians of a large aero model are costly to build, so
+        # it is built on first use
         Lk_aa = ca.Function("node_Laa", [z, kap, aero, sigma, lam, mu],
                             [ca.gradient(Lk, aero), ca.hessian(Lk, aero)[0]]).expand()
         La, Laa = _mapper(N, threads)(Lk_aa)(*node_args)
         La_sum = ca.sum2(La)
-        Laa_sum = ca.reshape(ca.sum2(ca.reshape(ca.densify(Laa), 9, N)), 3, 3)
+        Laa_sum = ca.reshape(ca.sum2(ca.reshape(ca.densify(Laa), N_CAR_AERO ** 2, N)), N_CAR_AERO, N_CAR_AERO)
         Lpp = a_p.T @ Laa_sum @ a_p
-        for i in range(3):
+        for i in range(N_CAR_AERO):
             Lpp = Lpp + La_sum[i] * ca.hessian(aero_p[i], p)[0]
         return ca.Function("nlp_dpp", [w, p, lam_f, lam_g], [Lpp], ["x", "p", "lam_f", "lam_g"], ["Lpp"])
 
@@ -246,26 +218,90 @@ class LazyFunction:
         return self._f(*args)
 
 
-def shift_left_blocks(M, width: int):
+def shift_left(M, width: int = 1):
     """Move column block k+1 (of ``width`` columns) to block k, periodically."""
     return ca.horzcat(M[:, width:], M[:, :width])
 
 
+def shift_right(M):
+    """Column k-1 at column k, periodically."""
+    return ca.horzcat(M[:, -1], M[:, :-1])
+
+
 def blocks_to_rows(M: np.ndarray, rows_per_node: int, N: int) -> np.ndarray:
-    """(r, 3N) node-stacked blocks -> (r*N, 3) rows in node-major order."""
-    return M.reshape(rows_per_node, 3, N, order="F").transpose(2, 0, 1).reshape(N * rows_per_node, 3)
+    """(r, 3N) node-stacked blocks -> (r*N, 3) rows in node-major order (3: the car-aero values)."""
+    return M.reshape(rows_per_node, N_CAR_AERO, N, order="F").transpose(2, 0, 1).reshape(
+        N * rows_per_node, N_CAR_AERO)
+
+
+def _objective(W, cval, cgrad, reg):
+    """The objective (lap time over T_ref plus the control-rate regularisation) and its gradient
+    (NODE_VARS x N) from the mapped node values ``cval`` and gradients ``cgrad``."""
+    r0, r1 = reg
+    N = W.size2()
+    D = shift_left(W[CONTROL_VARS, :]) - W[CONTROL_VARS, :]
+    f = ca.sum2(cval) + r0 * ca.sumsqr(D[0, :]) + r1 * ca.sumsqr(D[1, :])
+    G = cgrad + ca.vertcat(ca.MX(N_STATES, N), -2 * ca.DM([r0, r1]) * (D - shift_right(D)))
+    return f, G
+
+
+def _constraints(W, fsv, pathv, Av, Bv, h: float):
+    """``(g, the node blocks' Jacobian values)``: g node-major; the values per node the defect's
+    blocks at node k and at node k+1, then the path rows' block (the order of
+    :func:`_jacobian_pattern`)."""
+    defect = shift_left(W[STATE_VARS, :]) - W[STATE_VARS, :] - 0.5 * h * (fsv + shift_left(fsv))
+    g = ca.vec(ca.vertcat(defect, pathv))
+    E = np.zeros((N_STATES, NODE_VARS))
+    E[:, STATE_VARS] = np.eye(N_STATES)
+    Ev = ca.DM(E.ravel(order="F"))
+    D0 = -Ev - 0.5 * h * Av
+    D1 = Ev - 0.5 * h * shift_left(Av)
+    return g, ca.vec(ca.densify(ca.vertcat(D0, D1, Bv)))
+
+
+def _jacobian_pattern(N: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of the node blocks of the constraint Jacobian, in the order of
+    :func:`_constraints`'s values: per node, d defect_k / d z_k, d defect_k / d z_{k+1} (each
+    column-major N_STATES x NODE_VARS) and d path_k / d z_k (N_PATH x NODE_VARS)."""
+    k = np.arange(N)[:, None]
+    nxt = (k + 1) % N
+    eA, eB = np.arange(N_DEFECT_JAC), np.arange(N_PATH_JAC)
+    rows = np.concatenate([row_index(k, eA % N_STATES), row_index(k, eA % N_STATES),
+                           row_index(k, N_STATES + eB % N_PATH)], axis=1)
+    cols = np.concatenate([var_index(k, eA // N_STATES), var_index(nxt, eA // N_STATES),
+                           var_index(k, eB // N_PATH)], axis=1)
+    return rows.ravel(), cols.ravel()
+
+
+def _hessian_blocks(N: int, triu: list, hv, reg, lam_f) -> tuple[list, list, list]:
+    """Rows, columns and values of the Lagrangian Hessian's node blocks (upper triangle, values
+    ``hv`` of the mapped node Hessian) and of the control-rate regularisation's couplings of
+    node k with node k+1."""
+    k = np.arange(N)
+    nxt = (k + 1) % N
+    ti = np.array([i for i, _ in triu])
+    tj = np.array([j for _, j in triu])
+    hrows = [var_index(k[:, None], ti).ravel()]
+    hcols = [var_index(k[:, None], tj).ravel()]
+    hvals = [ca.vec(ca.densify(hv))]
+    for idx, r in ((DELTA, reg[0]), (FX, reg[1])):
+        if r:
+            a, b = var_index(k, idx), var_index(nxt, idx)
+            hrows.append(np.minimum(a, b))
+            hcols.append(np.maximum(a, b))
+            hvals.append(ca.repmat(-2 * r * lam_f, N, 1))
+    return hrows, hcols, hvals
 
 
 def _free_design_builder(tr: Transcription, car) -> Callable[[int], dict]:
     """Derivatives of the simultaneous NLP: the node blocks of the fixed-design NLP plus
-    the dense design columns, all through the 3 car-aero values ``a(z_design)``
+    the dense design columns, all through the car-aero values ``a(z_design)``
     (``threads -> {"grad_f", "jac_g", "hess_lag"}``, the assembly built once)."""
     N, h, nd = tr.N, tr.h, tr.n_design
     A = _Assembly(N)
     mapped = A.map
-    r0, r1 = tr.reg
     z, kap, aero, fs, path, c, sigma, lam, mu, Lk, Hk, triu = _node_lagrangian(tr, car)
-    aZ = ca.SX.sym("aZ", 3, nd)
+    aZ = ca.SX.sym("aZ", N_CAR_AERO, nd)
     f_grad = ca.Function("node_grad", [z, kap, aero], [c, ca.gradient(c, z), ca.gradient(c, aero)]).expand()
     f_jac = ca.Function("node_jac", [z, kap, aero, aZ],
                         [fs, path, ca.vec(ca.jacobian(fs, z)), ca.vec(ca.jacobian(path, z)),
@@ -275,105 +311,68 @@ def _free_design_builder(tr: Transcription, car) -> Callable[[int], dict]:
                           ca.jacobian(ca.gradient(Lk, z), aero) @ aZ,
                           ca.gradient(Lk, aero), ca.vec(ca.hessian(Lk, aero)[0])]).expand()
 
-    x = ca.MX.sym("x", 7 * N + nd)
+    nz = design_offset(N)
+    x = ca.MX.sym("x", n_variables(N, nd))
     p = ca.MX.sym("p", 0)
-    w, Zd = x[: 7 * N], x[7 * N:]
+    w, Zd = x[:nz], x[nz:]
     Zs = ca.MX.sym("zd", nd)
     aero_s = ca.substitute(tr.aero, tr.design_sym, Zs)
-    lam_a = ca.MX.sym("lam_a", 3)
+    lam_a = ca.MX.sym("lam_a", N_CAR_AERO)
     F_aero = ca.Function("aero_of_z", [Zs, lam_a], [aero_s, ca.jacobian(aero_s, Zs),
                                                    ca.hessian(ca.dot(lam_a, aero_s), Zs)[0]])
-    W = ca.reshape(w, 7, N)
+    W = ca.reshape(w, NODE_VARS, N)
     K = ca.DM(tr.kappa).T
-    k = np.arange(N)
-    nxt = (k + 1) % N
-
-    def shift_left(M, width=1):
-        return ca.horzcat(M[:, width:], M[:, :width])
-
-    def shift_right(M):
-        return ca.horzcat(M[:, -1], M[:, :-1])
 
     # objective and gradient
-    aero_Z, a_Z, _ = F_aero(Zd, ca.DM.zeros(3))
+    aero_Z, a_Z, _ = F_aero(Zd, ca.DM.zeros(N_CAR_AERO))
     cval, cgrad, ca_grad = mapped(f_grad)(W, K, aero_Z)
-    D = shift_left(W[5:, :]) - W[5:, :]
-    f = ca.sum2(cval) + r0 * ca.sumsqr(D[0, :]) + r1 * ca.sumsqr(D[1, :])
-    G = cgrad + ca.vertcat(ca.MX(5, N), -2 * ca.DM([r0, r1]) * (D - shift_right(D)))
+    f, G = _objective(W, cval, cgrad, tr.reg)
     gZ = a_Z.T @ ca.sum2(ca_grad)
     grad_f = A.function("nlp_grad_f", [x, p], [f, ca.densify(ca.vertcat(ca.vec(G), gZ))],
                         ["x", "p"], ["f", "grad_f_x"])
 
     # constraints and Jacobian: node blocks + dense design columns
     fsv, pathv, Av, Bv, fsZ, pathZ = mapped(f_jac)(W, K, aero_Z, a_Z)
-    defect = shift_left(W[:5, :]) - W[:5, :] - 0.5 * h * (fsv + shift_left(fsv))
-    g = ca.vec(ca.vertcat(defect, pathv))
-    E = np.zeros((5, 7))
-    E[:5, :5] = np.eye(5)
-    Ev = ca.DM(E.ravel(order="F"))
-    D0 = -Ev - 0.5 * h * Av
-    D1 = Ev - 0.5 * h * shift_left(Av)
-    DZ = -0.5 * h * (ca.densify(fsZ) + shift_left(ca.densify(fsZ), nd))  # (5, nd*N)
-    vals = ca.vertcat(ca.vec(ca.densify(ca.vertcat(D0, D1, Bv))), ca.vec(ca.vertcat(DZ, ca.densify(pathZ))))
-    e35, e21 = np.arange(35), np.arange(21)
-    eZ = np.arange(8 * nd)  # vec of an (8, nd) block: row e % 8, design column e // 8
-    rows = np.concatenate([
-        (8 * k[:, None] + e35 % 5).ravel(), (8 * k[:, None] + e35 % 5).ravel(),
-        (8 * k[:, None] + 5 + e21 % 3).ravel()])
-    cols = np.concatenate([
-        (7 * k[:, None] + e35 // 5).ravel(), (7 * nxt[:, None] + e35 // 5).ravel(),
-        (7 * k[:, None] + e21 // 3).ravel()])
-    # node-block order of the W part is node-major per block type; rebuild it to match vals
-    rows_w = np.concatenate([(8 * k[:, None] + e35 % 5), (8 * k[:, None] + e35 % 5),
-                             (8 * k[:, None] + 5 + e21 % 3)], axis=1).ravel()
-    cols_w = np.concatenate([(7 * k[:, None] + e35 // 5), (7 * nxt[:, None] + e35 // 5),
-                             (7 * k[:, None] + e21 // 3)], axis=1).ravel()
-    del rows, cols
-    # design part: vec of vertcat(DZ, pathZ) (8, nd*N): entry (r, nd*k + j) -> row 8k + r, col 7N + j
-    r_idx = np.tile(np.arange(8), nd * N)
-    c_idx = np.repeat(np.arange(nd * N), 8)
-    rows_z = 8 * (c_idx // nd) + r_idx
-    cols_z = 7 * N + c_idx % nd
-    del eZ
-    spJ, permJ = _ccs(8 * N, 7 * N + nd, np.concatenate([rows_w, rows_z]), np.concatenate([cols_w, cols_z]))
+    g, vals_w = _constraints(W, fsv, pathv, Av, Bv, h)
+    DZ = -0.5 * h * (ca.densify(fsZ) + shift_left(ca.densify(fsZ), nd))  # (N_STATES, nd*N)
+    vals = ca.vertcat(vals_w, ca.vec(ca.vertcat(DZ, ca.densify(pathZ))))
+    rows_w, cols_w = _jacobian_pattern(N)
+    # design part: vec of vertcat(DZ, pathZ) (NODE_ROWS, nd*N): entry (r, nd*k + j) -> row r of node
+    # k, design column j
+    r_idx = np.tile(np.arange(NODE_ROWS), nd * N)
+    c_idx = np.repeat(np.arange(nd * N), NODE_ROWS)
+    rows_z = row_index(c_idx // nd, r_idx)
+    cols_z = nz + c_idx % nd
+    spJ, permJ = _ccs(n_rows(N), n_variables(N, nd), np.concatenate([rows_w, rows_z]),
+                      np.concatenate([cols_w, cols_z]))
     J = ca.sparsity_cast(vals[permJ.tolist()], spJ)
     jac_g = A.function("nlp_jac_g", [x, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
 
     # Lagrangian Hessian (upper triangle)
     lam_f = ca.MX.sym("lam_f")
-    lam_g = ca.MX.sym("lam_g", 8 * N)
-    Lg = ca.reshape(lam_g, 8, N)
-    lam_d = Lg[:5, :]
-    hv, hWZ, La, Laa = mapped(f_hess)(W, K, aero_Z, a_Z, lam_f, lam_d + shift_right(lam_d), Lg[5:, :])
+    lam_g = ca.MX.sym("lam_g", n_rows(N))
+    Lg = ca.reshape(lam_g, NODE_ROWS, N)
+    lam_d = Lg[:N_STATES, :]
+    hv, hWZ, La, Laa = mapped(f_hess)(W, K, aero_Z, a_Z, lam_f, lam_d + shift_right(lam_d), Lg[PATH_ROWS, :])
     La_sum = ca.sum2(La)
-    Laa_sum = ca.reshape(ca.sum2(ca.densify(Laa)), 3, 3)
+    Laa_sum = ca.reshape(ca.sum2(ca.densify(Laa)), N_CAR_AERO, N_CAR_AERO)
     HZZ = a_Z.T @ Laa_sum @ a_Z + F_aero(Zd, La_sum)[2]
-    ti = np.array([i for i, _ in triu])
-    tj = np.array([j for _, j in triu])
-    hrows = [(7 * k[:, None] + ti).ravel()]
-    hcols = [(7 * k[:, None] + tj).ravel()]
-    hvals = [ca.vec(ca.densify(hv))]
-    for idx, r in ((5, r0), (6, r1)):
-        if r:
-            a, b = 7 * k + idx, 7 * nxt + idx
-            hrows.append(np.minimum(a, b))
-            hcols.append(np.maximum(a, b))
-            hvals.append(ca.repmat(-2 * r * lam_f, N, 1))
-    # W-Z cross blocks: hWZ is (7, nd*N); entry (i, nd*k + j) -> (7k + i, 7N + j)
-    r_idx = np.tile(np.arange(7), nd * N)
-    c_idx = np.repeat(np.arange(nd * N), 7)
-    hrows.append(7 * (c_idx // nd) + r_idx)
-    hcols.append(7 * N + c_idx % nd)
+    hrows, hcols, hvals = _hessian_blocks(N, triu, hv, tr.reg, lam_f)
+    # W-Z cross blocks: hWZ is (NODE_VARS, nd*N); entry (i, nd*k + j) -> (variable i of node k, design j)
+    r_idx = np.tile(np.arange(NODE_VARS), nd * N)
+    c_idx = np.repeat(np.arange(nd * N), NODE_VARS)
+    hrows.append(var_index(c_idx // nd, r_idx))
+    hcols.append(nz + c_idx % nd)
     hvals.append(ca.vec(ca.densify(hWZ)))
     # Z-Z block (upper triangle, column-major)
     zi, zj = np.triu_indices(nd)
     order = np.lexsort((zi, zj))
     zi, zj = zi[order], zj[order]
-    hrows.append(7 * N + zi)
-    hcols.append(7 * N + zj)
+    hrows.append(nz + zi)
+    hcols.append(nz + zj)
     HZZd = ca.densify(HZZ)
     hvals.append(ca.vertcat(*[HZZd[int(i), int(j)] for i, j in zip(zi, zj)]))
-    spH, permH = _ccs(7 * N + nd, 7 * N + nd, np.concatenate(hrows), np.concatenate(hcols))
+    spH, permH = _ccs(n_variables(N, nd), n_variables(N, nd), np.concatenate(hrows), np.concatenate(hcols))
     H = ca.sparsity_cast(ca.vertcat(*hvals)[permH.tolist()], spH)
     hess_lag = A.function("nlp_hess_l", [x, p, lam_f, lam_g], [H],
                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])

@@ -23,7 +23,7 @@ decision variable (simultaneous design and trajectory optimisation).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -32,12 +32,8 @@ from winglap.aero import AeroModel, compose
 
 from winglap.ocp.car import vehicle
 from winglap.ocp.car.params import CarParams
-
-STATE_NAMES = ("n", "xi", "vx", "vy", "r")
-CONTROL_NAMES = ("delta", "Fx")
-X_SCALE = np.array([5.0, 0.2, 100.0, 5.0, 1.0])
-U_SCALE = np.array([0.1, 1.0e4])
-PATH_NAMES = ("ellipse_front", "ellipse_rear", "power")
+from winglap.ocp.nlp.layout import (CONTROL_VARS, N_CAR_AERO, N_CONTROLS, N_PATH, N_STATES, NODE_VARS,
+                                    STATE_VARS, U_SCALE, X_SCALE, design_offset, n_variables, row_of)
 
 
 #: Weights of the control-rate regularisation R = r_steer sum (d delta_s)^2 + r_Fx sum (d Fx_s)^2
@@ -60,10 +56,10 @@ def node_function(car: CarParams) -> ca.Function:
     ``aero = [CLA_car, CDA_car, beta_f]``; ``path`` are the three <= 1
     constraints: front and rear friction-ellipse use, wheel power / limit.
     """
-    x = ca.SX.sym("x", 5)
-    u = ca.SX.sym("u", 2)
+    x = ca.SX.sym("x", N_STATES)
+    u = ca.SX.sym("u", N_CONTROLS)
     kappa = ca.SX.sym("kappa")
-    aero = ca.SX.sym("aero", 3)
+    aero = ca.SX.sym("aero", N_CAR_AERO)
     n, xi, vx, vy, r = ca.vertsplit(x)
     delta, Fx = u[0], u[1]
     b = vehicle.body_dynamics(car, vx, vy, r, delta, Fx, aero[0], aero[1], aero[2])
@@ -76,10 +72,10 @@ def node_function(car: CarParams) -> ca.Function:
 
 def node_outputs(car: CarParams) -> ca.Function:
     """Everything a result trace shows at one node (numeric post-processing)."""
-    x = ca.SX.sym("x", 5)
-    u = ca.SX.sym("u", 2)
+    x = ca.SX.sym("x", N_STATES)
+    u = ca.SX.sym("u", N_CONTROLS)
     kappa = ca.SX.sym("kappa")
-    aero = ca.SX.sym("aero", 3)
+    aero = ca.SX.sym("aero", N_CAR_AERO)
     n, xi, vx, vy, r = ca.vertsplit(x)
     b = vehicle.body_dynamics(car, vx, vy, r, u[0], u[1], aero[0], aero[1], aero[2])
     dt_ds, _, _ = vehicle.curvilinear_rates(n, xi, vx, vy, r, kappa)
@@ -112,7 +108,7 @@ class Transcription:
 
     @property
     def nx(self) -> int:
-        return 7 * self.N + (self.n_design if self.free_design else 0)
+        return n_variables(self.N, self.n_design if self.free_design else 0)
 
     def pack(self, X: np.ndarray, U: np.ndarray, z_design: np.ndarray | None = None) -> np.ndarray:
         """Physical states (5,N) and controls (2,N) -> scaled decision vector (node-major)."""
@@ -125,16 +121,15 @@ class Transcription:
     def unpack(self, w: np.ndarray):
         w = np.asarray(w).ravel()
         N = self.N
-        W = w[: 7 * N].reshape((7, N), order="F")
-        X = W[:5] * X_SCALE[:, None]
-        U = W[5:] * U_SCALE[:, None]
-        z = w[7 * N:] if self.free_design else None
+        W = w[: design_offset(N)].reshape((NODE_VARS, N), order="F")
+        X = W[STATE_VARS] * X_SCALE[:, None]
+        U = W[CONTROL_VARS] * U_SCALE[:, None]
+        z = w[design_offset(N):] if self.free_design else None
         return X, U, z
 
     def constraint_location(self, i: int) -> tuple[str, float]:
-        """Name and arc length [m] of constraint row ``i`` (8 rows per node)."""
-        k, j = divmod(i, 8)
-        name = f"dynamics defect of {STATE_NAMES[j]}" if j < 5 else PATH_NAMES[j - 5]
+        """Name and arc length [m] of constraint row ``i`` (see :mod:`.layout`)."""
+        k, name = row_of(i)
         return name, float(self.s[k])
 
 
@@ -160,9 +155,9 @@ def transcribe(track, ds: float, car: CarParams, model: AeroModel, *,
         )
 
     nd = len(model.space)
-    Wv = ca.MX.sym("W", 7 * N)  # node-major: [n, xi, vx, vy, r, delta, Fx] scaled, node by node
-    Wm = ca.reshape(Wv, 7, N)
-    Xs, Us = Wm[:5, :], Wm[5:, :]
+    Wv = ca.MX.sym("W", n_variables(N))  # node-major: the states then the controls, scaled, node by node
+    Wm = ca.reshape(Wv, NODE_VARS, N)
+    Xs, Us = Wm[STATE_VARS, :], Wm[CONTROL_VARS, :]
     if free_design:
         Z = ca.MX.sym("z", nd)  # normalised design in [0, 1]
         theta = model.space.low + Z * (model.space.high - model.space.low)
@@ -188,7 +183,7 @@ def transcribe(track, ds: float, car: CarParams, model: AeroModel, *,
     T = h * ca.sum2(dt_ds)
     dU = ca.horzcat(Us[:, 1:], Us[:, 0]) - Us
     R = reg[0] * ca.sumsqr(dU[0, :]) + reg[1] * ca.sumsqr(dU[1, :])
-    g = ca.vec(ca.vertcat(defect, path))  # node-major: 5 defects + 3 path rows per node
+    g = ca.vec(ca.vertcat(defect, path))  # node-major: the defects then the path rows of each node
     nlp = {"x": w, "p": P, "f": T / T_ref + R, "g": g}
 
     big = np.inf
@@ -206,8 +201,8 @@ def transcribe(track, ds: float, car: CarParams, model: AeroModel, *,
     if free_design:
         lbx = np.concatenate([lbx, np.zeros(nd)])
         ubx = np.concatenate([ubx, np.ones(nd)])
-    lbg = np.tile(np.r_[np.zeros(5), np.full(3, -big)], N)
-    ubg = np.tile(np.r_[np.zeros(5), np.ones(3)], N)
+    lbg = np.tile(np.r_[np.zeros(N_STATES), np.full(N_PATH, -big)], N)
+    ubg = np.tile(np.r_[np.zeros(N_STATES), np.ones(N_PATH)], N)
     return Transcription(nlp=nlp, N=N, h=h, s=s, kappa=kappa, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg,
                          n_design=nd, free_design=free_design, T_ref=T_ref, reg=tuple(reg), aero=aero,
                          design_sym=Z if free_design else P)

@@ -25,6 +25,7 @@ import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 
 from winglap.ocp.nlp.derivatives import blocks_to_rows
+from winglap.ocp.nlp.layout import DELTA, FX, NODE_ROWS, NODE_VARS, design_offset, n_variables, node_order
 
 
 class _Eval:
@@ -252,33 +253,33 @@ class RegularisationSensitivity:
         # the Tangent of the last solution analysed (its factorised KKT matrix): one at a time
         self.tangent: Tangent | None = None
 
-    def _mixed(self, x, p, lam_g):
-        """d(grad_x L)/dp (7N x np) and dg/dp (8N x np), through the 3 car-aero values."""
+    def mixed_derivatives(self, x, p, lam_g):
+        """d(grad_x L)/dp (variables x parameters) and dg/dp (rows x parameters), through the
+        car-aero values."""
         N = self.tr.N
         Lxa, ga, a_p = (self._dp.dense(i, v) for i, v in enumerate(self._dp(x, p, 1.0, lam_g)))
-        return blocks_to_rows(Lxa, 7, N) @ a_p, blocks_to_rows(ga, 8, N) @ a_p
+        return blocks_to_rows(Lxa, NODE_VARS, N) @ a_p, blocks_to_rows(ga, NODE_ROWS, N) @ a_p
 
     def grad_R(self, x: np.ndarray) -> np.ndarray:
         tr = self.tr
-        W = x[: 7 * tr.N].reshape((7, tr.N), order="F")
+        W = x[: design_offset(tr.N)].reshape((NODE_VARS, tr.N), order="F")
         g = np.zeros_like(W)
-        for row, r in ((5, tr.reg[0]), (6, tr.reg[1])):
+        for row, r in ((DELTA, tr.reg[0]), (FX, tr.reg[1])):
             if r:
                 u = W[row]
                 g[row] = 2 * r * (2 * u - np.roll(u, 1) - np.roll(u, -1))
         return g.ravel(order="F")
 
     def _node_order(self) -> np.ndarray | None:
-        """Node by node (7 variables, then the node's 5 defects and 3 path rows): a banded matrix
+        """Node by node (a node's variables, then its defect and path rows): a banded matrix
         with the periodic corner (:class:`_BandedPeriodic`; SuperLU, its fallback, also factorises
         it faster in this order than after its own column ordering: 42 against 58 ms at 1550
         nodes).  None for the simultaneous NLP, whose design columns are dense: SuperLU's own
         ordering there."""
         N = self.tr.N
-        if self._hess.f.sparsity_out(0).size1() != 7 * N:
+        if self._hess.f.sparsity_out(0).size1() != n_variables(N):
             return None
-        return np.concatenate([np.arange(7 * N).reshape(N, 7), 7 * N + np.arange(8 * N).reshape(N, 8)],
-                              axis=1).ravel()
+        return node_order(N)
 
     def _matrix(self, x, p, lam_g, lam_x, ordered: bool) -> sps.csc_matrix:
         tr = self.tr
@@ -329,7 +330,7 @@ class RegularisationSensitivity:
         on synthetic-3100, against 16 ms for nlpsol's reverse sweep of the whole NLP on top).
         ``dR*/dp`` is the regularisation's share (:meth:`analyse`); zeros without ``correction``.
         """
-        Lxp, gp = self._mixed(x, p, lam_g)
+        Lxp, gp = self.mixed_derivatives(x, p, lam_g)
         lam_p = -(lam_g @ gp)
         if not correction:
             return lam_p, np.zeros_like(lam_p)
@@ -344,7 +345,7 @@ class RegularisationSensitivity:
             self.tangent = None  # the previous one's memory is free before the new factorisation
             lu = self._kkt(x, p, lam_g, lam_x)
             if B is None:
-                B = np.vstack(self._mixed(x, p, lam_g))
+                B = np.vstack(self.mixed_derivatives(x, p, lam_g))
             self.tangent = tan = Tangent(self.tr, lu, B, x, p, lam_x, lam_g)
         return tan
 

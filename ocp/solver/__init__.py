@@ -5,9 +5,10 @@ from winglap._lazy import exports
 
 _EXPORTS = {
     "LapOCP": ".lap",
-    "IpoptSettings": ".lap",
-    "SolveError": ".lap",
-    "Warm": ".lap",
+    "IpoptSettings": ".settings",
+    "SolveError": ".settings",
+    "Warm": ".settings",
+    "Evaluators": ".evaluators",
     "solve_lap": ".lap",
     "LapResult": ".results",
     "CompiledLapOCP": ".compiled",

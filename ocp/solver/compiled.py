@@ -47,6 +47,7 @@ from winglap.aero.registry import get_model
 from winglap.ocp.export_c import codegen as export_c
 from winglap.ocp.export_c.codegen import PREFIX, CompilerError, compile_shared, compiler_command
 from winglap.ocp.car.params import CarParams
+from winglap.ocp.solver.evaluators import Evaluators
 from winglap.ocp.solver.lap import LapOCP
 from winglap.ocp.nlp.transcription import node_function
 
@@ -57,10 +58,10 @@ NLPSOL_KEYS = ("grad_f", "jac_g", "hess_lag")
 
 _ROOT = Path(__file__).resolve().parents[2]
 # the Python that defines the generated C: any edit invalidates the cache even without a version bump
-SOURCES = ("winglap.ocp.nlp.transcription", "winglap.ocp.nlp.derivatives", "winglap.ocp.car.vehicle",
-           "winglap.ocp.car.params", "winglap.ocp.export_c.codegen", "winglap.ocp.solver.compiled",
-           "winglap.aero.base", "winglap.aero.surrogate", "winglap.aero.compose", "winglap.aero.design",
-           "winglap.aero.xp")
+SOURCES = ("winglap.ocp.nlp.layout", "winglap.ocp.nlp.transcription", "winglap.ocp.nlp.derivatives",
+           "winglap.ocp.car.vehicle", "winglap.ocp.car.params", "winglap.ocp.export_c.codegen",
+           "winglap.ocp.solver.compiled", "winglap.aero.base", "winglap.aero.surrogate",
+           "winglap.aero.composition", "winglap.aero.design", "winglap.aero.xp")
 
 
 def default_cache_dir() -> Path:
@@ -150,8 +151,12 @@ class LibraryInfo:
         return d
 
 
-def build_library(ocp: LapOCP, cache_dir: str | Path | None = None, *, force: bool = False) -> LibraryInfo:
-    """The shared library of ``ocp``'s NLP: from the cache, or generated and compiled into it."""
+def build_library(ocp: LapOCP, cache_dir: str | Path | None = None, *, force: bool = False,
+                  derivatives: dict | None = None) -> LibraryInfo:
+    """The shared library of ``ocp``'s NLP: from the cache, or generated and compiled into it.
+
+    ``derivatives``: the CasADi derivative set to generate (default: the OCP's
+    ``evaluators.casadi_derivatives``; a subclass building its evaluators passes its own)."""
     if ocp.external:
         raise ValueError(
             f"compiled solve: aero model {ocp.model.name!r} is an external solver (a Python function); "
@@ -179,7 +184,7 @@ def build_library(ocp: LapOCP, cache_dir: str | Path | None = None, *, force: bo
     root.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root))
     try:
-        derivs = getattr(ocp, "_vm_derivs", None) or ocp._derivs  # the CasADi functions, not loaded externals
+        derivs = ocp.evaluators.casadi_derivatives if derivatives is None else derivatives
         gen = export_c.nlp_sources(ocp.tr, derivs, tmp, space=ocp.space,
                                    title=f" of {ocp.track.name} (ds {ocp.ds:g} m), aero {ocp.model.name}")
         compile_s = compile_shared([gen["c"]], tmp / LIB_NAME)
@@ -209,49 +214,52 @@ class CompiledLapOCP(LapOCP):
     fallback, with the reason in ``fallback_reason``) and ``library`` describes it.
     """
 
+    SOLVER_NAME = "lap_compiled"
+
     def __init__(self, track, ds: float = 2.0, model: str | AeroModel = DEFAULT_LAP_MODEL,
                  car: CarParams | None = None, *, cache_dir: str | Path | None = None,
                  fallback: bool = False, **kw):
         model = get_model(model)
         if model.symbolic:  # the compiled NLP carries the wing's expressions (vlm too)
             kw.setdefault("aero_route", "symbolic")
-        super().__init__(track, ds, model, car, **kw)
-        t0 = time.perf_counter()
+        self._cache_dir, self._fallback = cache_dir, fallback
         self.compiled = False
         self.fallback_reason: str | None = None
         self.library: LibraryInfo | None = None
+        super().__init__(track, ds, model, car, **kw)
+
+    def make_evaluators(self, options: dict) -> Evaluators:
+        """The library's functions in place of CasADi's: the oracle as the NLP, its derivatives as
+        nlpsol's options and for the gradient, all in one thread; the uncompiled evaluators after
+        a fallback."""
+        base = super().make_evaluators(options)
         try:
-            self.library = build_library(self, cache_dir)
+            self.library = build_library(self, self._cache_dir, derivatives=base.casadi_derivatives)
         except (CompilerError, ValueError) as exc:
-            if not fallback:
+            if not self._fallback:
                 raise
             self.fallback_reason = str(exc)
             # a log line on stderr (as the CLI's progress lines), not a Python warning
             print(f"winglap: compiled solve unavailable, using the uncompiled solver: "
                   f"{' '.join(str(exc).split())}", file=sys.stderr, flush=True)
-            self.build_s += time.perf_counter() - t0
-            return
-        self._load(self.library.path)
+            return base
+        ev = loaded_evaluators(self.library.path, base)
         self.compiled = True
-        self.build_s += time.perf_counter() - t0
+        return ev
 
-    def _load(self, lib: Path) -> None:
-        lib = str(lib)
-        ext = {k: ca.external(f"{PREFIX}_lap_{k.lstrip('_')}", lib)
-               for k, f in self._derivs.items() if isinstance(f, ca.Function)}
-        self._oracle = ca.external(ORACLE, lib)
-        # one option set: the library's functions evaluate in one thread, raced or not
-        opts = dict(self._opts_serial, **{k: ext[k] for k in NLPSOL_KEYS})
-        self._opts = self._opts_serial = opts
-        self._vm_derivs = self._derivs
-        self._derivs = {**self._derivs, **ext}
-        self._derivs_par = self._derivs  # the library evaluates in one thread
-        self.threads = 1
-        self._sens = None
-        # every solver of the OCP (cold, budget, warm, race) solves the library's oracle
-        self._nlp = self._oracle
-        self._warm_solver, self._warm_near_solver, self._budget, self._racers = None, None, None, {}
-        self.solver = ca.nlpsol("lap_compiled", "ipopt", self._oracle, opts)
+
+def loaded_evaluators(lib: Path, base: Evaluators) -> Evaluators:
+    """The evaluators of the compiled library ``lib`` of the NLP whose CasADi evaluators are
+    ``base``: every Function of the derivative set loaded from the library (a lazily built one,
+    such as ``_dpp``, stays CasADi's), one thread, one option set for raced and other solves."""
+    lib = str(lib)
+    ext = {k: ca.external(f"{PREFIX}_lap_{k.lstrip('_')}", lib)
+           for k, f in base.derivatives.items() if isinstance(f, ca.Function)}
+    derivatives = {**base.derivatives, **ext}
+    options = dict(base.options_serial, **{k: ext[k] for k in NLPSOL_KEYS})
+    return Evaluators(nlp=ca.external(ORACLE, lib), derivatives=derivatives, threaded=derivatives,
+                      options=options, options_serial=options, threads=1,
+                      casadi_derivatives=base.casadi_derivatives)
 
 
 def compiled_ocp(track, ds: float = 2.0, model: str | AeroModel = DEFAULT_LAP_MODEL,

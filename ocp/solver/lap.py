@@ -2,7 +2,7 @@
 
 :class:`LapOCP` builds the parametric NLP once for a (track, grid, car, aero
 model) and re-solves it for any design (cold, or warm-started from a previous
-solution).  Every solve returns a :class:`~ocp.results.LapResult` with the lap
+solution).  Every solve returns a :class:`~winglap.ocp.solver.results.LapResult` with the lap
 time, the traces, Ipopt's statistics and ``dT/dtheta``; a solve that Ipopt
 does not converge raises :class:`SolveError` with Ipopt's status and where on
 the lap the worst constraint violation sits, never a lap time.
@@ -10,99 +10,29 @@ the lap the worst constraint violation sits, never a lap time.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import casadi as ca
 import numpy as np
 
 from winglap.aero import DEFAULT_LAP_MODEL, AeroModel, get_model
+from winglap.aero.base import WING_OUTPUT_NAMES
 
 from winglap.ocp.car import vehicle
 from winglap.ocp.car.params import CarParams, default_car
 from winglap.ocp.nlp.derivatives import nlp_derivative_builder
 from winglap.ocp.car.qss import qss_lap
+from winglap.ocp.solver import evaluators
 from winglap.ocp.solver import race as _race
+from winglap.ocp.solver.evaluators import Evaluators
 from winglap.ocp.solver.blas import blas_threads
 from winglap.ocp.sensitivity.gradient import RegularisationSensitivity
 from winglap.ocp.solver.results import LapResult
-from winglap.ocp.nlp.transcription import DEFAULT_REG, U_SCALE, X_SCALE, node_outputs, transcribe
+from winglap.ocp.solver.settings import OK_STATUSES, WARM_MUMPS, IpoptSettings, SolveError, Warm
+from winglap.ocp.nlp.layout import design_offset
+from winglap.ocp.nlp.transcription import DEFAULT_REG, node_outputs, transcribe
 
-OK_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-
-
-class SolveError(RuntimeError):
-    """Ipopt did not converge; carries the status and the worst violation's place."""
-
-    def __init__(self, msg: str, status: str, s_worst: float | None, stats: dict | None = None):
-        super().__init__(msg)
-        self.status = status
-        self.s_worst = s_worst
-        self.stats = stats or {}
-
-
-@dataclass
-class IpoptSettings:
-    tol: float = 1e-9
-    acceptable_tol: float = 1e-6
-    max_iter: int = 3000
-    mu_strategy: str = "adaptive"
-    print_level: int = 0
-    linear_solver: str = "mumps"
-    extra: dict = field(default_factory=dict)
-    # cold starts: abandon a start after this many iterations and try the next guess
-    # (0 disables restarts); the friction margins of the next guesses' speed profiles
-    restart_after: int = 300
-    restart_margins: tuple = (0.75, 0.6)
-    # the friction margin of the first cold guess's quasi-steady speed profile
-    guess_margin: float = 0.9
-    # warm starts: after this many iterations without convergence, solve cold instead (0: never)
-    warm_fallback_after: int = 100
-    # warm starts: from the tangential predictor (ocp.sensitivity.Tangent, the first-order update of
-    # the primal-dual point for the design change) with the barrier held at its floor, when the
-    # predictor changes the sign of at most tangent_max_flips multipliers (active-set changes);
-    # otherwise, or with warm_tangent=False, from the previous point as it is (adaptive barrier)
-    warm_tangent: bool = True
-    tangent_max_flips: int = 5
-    # race the first two cold guesses on two cores (None: when a core is free, see ocp.race)
-    race: bool | None = None
-    # threads evaluating the node functions in solves that do not race (None: the usable cores,
-    # at most 4; see ocp.race.eval_threads)
-    threads: int | None = None
-
-    def options(self) -> dict:
-        o = {
-            "tol": self.tol,
-            "acceptable_tol": self.acceptable_tol,
-            "acceptable_iter": 10,
-            "max_iter": self.max_iter,
-            "mu_strategy": self.mu_strategy,
-            "print_level": self.print_level,
-            "linear_solver": self.linear_solver,
-            "sb": "yes",
-        }
-        o.update(self.extra)
-        return o
-
-
-def _nlpsol_derivatives(derivs: dict) -> dict:
-    """The ``grad_f``/``jac_g``/``hess_lag`` options of ``nlpsol`` in a derivative set (the
-    ``_``-prefixed entries are the gradient's own)."""
-    return {k: f for k, f in derivs.items() if not k.startswith("_")}
-
-
-# MUMPS for the warm re-solves: AMD ordering, no maximum-transversal permutation, no scaling
-WARM_MUMPS = {"mumps_pivot_order": 0, "mumps_permuting_scaling": 0, "mumps_scaling": 0}
-
-
-@dataclass
-class Warm:
-    """A previous solution to start from (primal and dual); ``p``: the NLP parameter it was
-    solved at (None if unknown: then no tangential predictor, see :meth:`LapOCP.solve`)."""
-
-    x: np.ndarray
-    lam_x: np.ndarray
-    lam_g: np.ndarray
-    p: np.ndarray | None = None
+__all__ = ["OK_STATUSES", "WARM_MUMPS", "IpoptSettings", "LapOCP", "SolveError", "Warm", "solve_lap"]
 
 
 class LapOCP:
@@ -140,8 +70,8 @@ class LapOCP:
         if self.external and (free_design or aero_route == "symbolic"):
             raise ValueError(f"aero model {self.model.name!r} is an external solver: "
                              + ("the simultaneous (free-design) NLP needs its second derivatives; optimise "
-                                "the design with lap_optimal_outer or ocp.surrogate_tr.lap_optimal_trust_"
-                                "region instead" if free_design else
+                                "the design with lap_optimal_outer or winglap.studies.external_trust_region."
+                                "lap_optimal_trust_region instead" if free_design else
                                 "it has no expressions for the symbolic route; use aero_route='parameters'"))
         if free_design and aero_route == "parameters":
             raise ValueError("aero_route='parameters' is for fixed designs; the simultaneous (free-design) "
@@ -154,38 +84,40 @@ class LapOCP:
         self.hand_derivatives = nlp_model.symbolic
         # lam_p from the hand-built parameter derivatives (RegularisationSensitivity.gradient, which
         # the regularisation's share evaluates anyway) rather than nlpsol's reverse sweep of the
-        # whole NLP: the same numbers (to 1e-15, tested), 16 ms less per solve at ds 2, and no
-        # nlp_grad function to build (15 ms per Ipopt instance).  Only where the objective does
-        # not depend on p, as lam_p = -g_p' lam_g assumes
+        # whole NLP (the same numbers, tested; faster, see docs/solver.md).  Only where the
+        # objective does not depend on p, as lam_p = -g_p' lam_g assumes
         self.own_lam_p = self.hand_derivatives and not free_design \
             and not ca.depends_on(self.tr.nlp["f"], self.tr.nlp["p"])
         if self.own_lam_p:
             opts.update(calc_lam_p=False, no_nlp_grad=True)
         self._sens = None
-        self.threads = 1
-        if self.hand_derivatives:
-            # the raced solves evaluate in one thread each (ocp.race.eval_threads), the others
-            # in self.threads; the serial set is also the one exported to C
-            derivatives = nlp_derivative_builder(self.tr, self.car)
-            self._derivs = derivatives(1)
-            self.threads = _race.eval_threads(self.ipopt.threads)
-            self._derivs_par = derivatives(self.threads) if self.threads > 1 else self._derivs
-            self._opts_serial = dict(opts, **_nlpsol_derivatives(self._derivs))
-            opts = dict(opts, **_nlpsol_derivatives(self._derivs_par))
-        else:
-            opts["expand"] = expand and self.model.symbolic
-            self._opts_serial = opts
-        self._nlp = self.tr.nlp  # what the solvers solve (the compiled OCP swaps in its library)
-        self.solver = ca.nlpsol("lap", "ipopt", self._nlp, opts)
-        self._opts = opts
+        self._expand = expand
+        self.evaluators = self.make_evaluators(opts)
+        self.solver = ca.nlpsol(self.SOLVER_NAME, "ipopt", self.evaluators.nlp, self.evaluators.options)
         self._warm_solver = None
         self._warm_near_solver = None
         self._budget = None  # the cold solver with the restart budget, built on first need
-        self._racers: dict = {}  # the race's solvers, built on first need (see ocp.race)
+        self._racers: dict = {}  # the race's solvers, built on first need (see .race)
         self._race_board = None
         self._out_fun, self._out_keys = node_outputs(self.car)
         self._last: Warm | None = None
         self.build_s = time.perf_counter() - t0
+
+    #: the name of the main Ipopt instance
+    SOLVER_NAME = "lap"
+
+    def make_evaluators(self, options: dict) -> Evaluators:
+        """What every Ipopt instance of this OCP and its gradient evaluate (called once by the
+        constructor, after the transcription and before any solver is built; ``options`` are
+        nlpsol's options without derivatives).  The NLP's expressions with the hand-built
+        derivatives (the raced solves in one thread each, the others on
+        :func:`~winglap.ocp.solver.race.eval_threads` threads), or nlpsol's own derivatives
+        where there are none.  A subclass overrides this to evaluate something else (the
+        compiled NLP of :mod:`.compiled`)."""
+        if self.hand_derivatives:
+            return evaluators.hand_built(self.tr.nlp, nlp_derivative_builder(self.tr, self.car),
+                                         _race.eval_threads(self.ipopt.threads), options)
+        return evaluators.casadi_derived(self.tr.nlp, dict(options, expand=self._expand and self.model.symbolic))
 
     # -- what collaborators read -------------------------------------------
     @property
@@ -196,8 +128,18 @@ class LapOCP:
     @property
     def derivatives(self) -> dict:
         """The NLP's derivative functions, evaluated in one thread (``grad_f``, ``jac_g``,
-        ``hess_lag``, ...): what the gradient uses and what the C export generates."""
-        return self._derivs
+        ``hess_lag``, ...): what the gradient uses (empty where nlpsol derives the NLP)."""
+        return self.evaluators.derivatives
+
+    @property
+    def threads(self) -> int:
+        """Threads that evaluate the node functions in the solves that do not race."""
+        return self.evaluators.threads
+
+    @property
+    def nlpsol_options(self) -> MappingProxyType:
+        """nlpsol's options of the solves that do not race (read-only)."""
+        return MappingProxyType(self.evaluators.options)
 
     def sensitivity(self) -> RegularisationSensitivity:
         """The adjoint machinery of the design gradient and Hessian, built on first use."""
@@ -254,7 +196,7 @@ class LapOCP:
         ``warm=True`` starts from the last solution of this OCP (primal and
         dual), a :class:`Warm` from that one; default is a cold start from the
         quasi-steady guess.  With ``free_design`` theta is the starting design.
-        OpenBLAS runs in one thread meanwhile (:mod:`ocp.blas`).
+        OpenBLAS runs in one thread meanwhile (:mod:`.blas`).
         """
         theta = self.space.validate(self.space.baseline if theta is None else theta)
         with blas_threads(1):
@@ -318,7 +260,7 @@ class LapOCP:
         self._last_theta = theta
         self._last_p = p
         if self.free_design:
-            theta_opt = self.space.denormalise(np.clip(self._last.x[7 * self.tr.N:], 0, 1))
+            theta_opt = self.space.denormalise(np.clip(self._last.x[design_offset(self.tr.N):], 0, 1))
             grad = self._design_gradient_free()
             grad_wall = 0.0
         else:
@@ -356,7 +298,7 @@ class LapOCP:
 
         With a free core the first two guesses run at the same time, the second
         in a forked worker process, and the one that converges in fewer iterations is kept
-        (:mod:`ocp.race`); ``iter_count`` is then the winner's (plus those of any
+        (:mod:`.race`); ``iter_count`` is then the winner's (plus those of any
         sequential attempts after a race that neither guess won).
         """
         margins = (self.ipopt.guess_margin,) + tuple(self.ipopt.restart_margins)
@@ -400,7 +342,7 @@ class LapOCP:
 
     def _racer(self, k: int, last: bool):
         """Race entry k's solver: the budget solver's options (no budget if ``last``) and an
-        iteration callback in slot k of the race's board (:class:`ocp.race.Board`)."""
+        iteration callback in slot k of the race's board (:class:`.race.Board`)."""
         if (k, last) not in self._racers:
             if self._race_board is None:
                 self._race_board = _race.Board(2)
@@ -415,9 +357,10 @@ class LapOCP:
     def _variant(self, name: str, ipopt: dict, serial: bool = False, **opts):
         """Another Ipopt instance of this NLP: the OCP's options with ``ipopt`` overriding Ipopt's
         and ``opts`` CasADi's; ``serial``: its derivatives evaluated in one thread (a racer)."""
-        o = dict(self._opts_serial if serial else self._opts, **opts)
+        ev = self.evaluators
+        o = dict(ev.options_serial if serial else ev.options, **opts)
         o["ipopt"] = dict(o["ipopt"], **ipopt)
-        return ca.nlpsol(name, "ipopt", self._nlp, o)
+        return ca.nlpsol(name, "ipopt", ev.nlp, o)
 
     def _budget_solver(self):
         """The cold solver with ``max_iter`` = ``restart_after`` (for the abandoned starts)."""
@@ -429,24 +372,26 @@ class LapOCP:
         """A second Ipopt instance that starts from the given primal-dual point at a small barrier.
 
         With MUMPS it orders the KKT matrix by AMD without MUMPS's permutation and scaling pass
-        (:data:`WARM_MUMPS`): MUMPS's analysis, once per Ipopt call, drops from ~90 to ~8 ms on
-        synthetic-3100 at ds 2, the largest fixed cost of a short warm solve.  Measured on four
-        tracks and six design changes each: the same iteration counts, lap times equal to
-        1e-13 s and gradients to 1e-11.  The cold solves keep MUMPS's defaults: there the
-        setting changes Ipopt's paths (32 Sobol designs: median 31 iterations either way, the
-        worst 322 instead of 201)."""
+        (:data:`WARM_MUMPS`), which makes MUMPS's analysis, the largest fixed cost of a short
+        warm solve, about ten times cheaper for the same iterates; the cold solves keep MUMPS's
+        defaults, where the setting would change Ipopt's paths (docs/solver.md)."""
         if self._warm_solver is None:
             self._warm_solver = self._variant("lap_warm", self.warm_ipopt_options())
         return self._warm_solver
 
+    def predicted_start(self, warm: Warm, theta) -> tuple[Warm, int] | None:
+        """The warm start the tangential predictor makes from ``warm`` for design ``theta`` and its
+        count of active-set changes, or None where there is no predictor (see :meth:`solve`)."""
+        theta = self.space.validate(theta)
+        return self._predict(warm, self.model.outputs(theta) if self.parameter_route else theta)
+
     def _predict(self, warm: Warm, p) -> tuple[Warm, int] | None:
         """The tangential predictor's start at parameter ``p`` and its count of active-set changes
-        (see :class:`ocp.sensitivity.Tangent`), or None (then the plain warm start): without
+        (see :class:`~winglap.ocp.sensitivity.Tangent`), or None (then the plain warm start): without
         ``IpoptSettings.warm_tangent``, for the simultaneous NLP, an external aero model, or a
         ``warm`` that does not say its parameter.  The factorisation the last gradient left is
         reused when ``warm`` is that solution (compared by value, so a copy shipped between
-        processes counts); otherwise it is made here (~75 ms at ds 2 on synthetic-3100).
-        Either way the start is a function of ``warm`` and ``p`` alone, so a season's results do
+        processes counts); otherwise it is made here.  Either way the start is a function of ``warm`` and ``p`` alone, so a season's results do
         not depend on which process solved what before."""
         if not self.ipopt.warm_tangent or self.free_design or not self.hand_derivatives or warm.p is None:
             return None
@@ -459,11 +404,10 @@ class LapOCP:
     def _warm_near(self):
         """The warm solver for a predicted start near the new solution: the barrier held at Ipopt's
         floor ``mu_min`` (monotone), where the previous solve ended, instead of the adaptive
-        barrier's re-centring.  ``benchmarks/bench_warm_tangent.py`` measures it on 13 design
-        changes on each of four tracks: for the small ones (at most ``tangent_max_flips``
-        active-set changes) fewer iterations than the plain warm start (Spielberg: 30 against 62
-        over nine changes); past that the linear model is off and a fixed tiny barrier crawls
-        (Monza, 0.3 deg of wing incidence: 163 iterations against 16 from the plain start)."""
+        barrier's re-centring: for small design changes (at most ``tangent_max_flips``
+        active-set changes) fewer iterations than the plain warm start; past that the linear
+        model is off and a fixed tiny barrier crawls (``benchmarks/bench_warm_tangent.py``,
+        docs/solver.md)."""
         if self._warm_near_solver is None:
             mu = float(self.ipopt.options().get("mu_min", 1e-11))
             self._warm_near_solver = self._variant(
@@ -482,7 +426,7 @@ class LapOCP:
 
     def _design_gradient(self, x, theta, sol) -> tuple[np.ndarray, np.ndarray]:
         """``(dT*/dtheta [s per unit], lam_p)``: the multiplier gradient of the objective, less the
-        regularisation's share (see :mod:`ocp.sensitivity`); ``lam_p`` nlpsol's or, with
+        regularisation's share (see :mod:`winglap.ocp.sensitivity`); ``lam_p`` nlpsol's or, with
         ``own_lam_p``, from the parameter derivatives that share needs anyway."""
         correction = any(self.tr.reg)
         if self.own_lam_p:
@@ -497,7 +441,7 @@ class LapOCP:
         """d2T*/dtheta2 [s per unit^2] at the last solution (fixed-design OCP).
 
         The reduced Hessian of the optimal objective from one factorisation of the
-        primal-dual KKT matrix (:mod:`ocp.sensitivity`), times T_ref.  It leaves out
+        primal-dual KKT matrix (:mod:`winglap.ocp.sensitivity`), times T_ref.  It leaves out
         the second-order share of the small regularisation, so it is exact up to
         that share (~0.1 %): enough for Newton steps on the design.
         """
@@ -526,7 +470,7 @@ class LapOCP:
     def _sensitivity(self) -> RegularisationSensitivity:
         """The adjoint machinery of the gradient and the design Hessian, built on first use."""
         if self._sens is None:
-            self._sens = RegularisationSensitivity(self.tr, self._derivs_par)
+            self._sens = RegularisationSensitivity(self.tr, self.evaluators.threaded)
         return self._sens
 
     def _reduced_hessian(self) -> np.ndarray:
@@ -537,7 +481,7 @@ class LapOCP:
     def _design_gradient_free(self) -> np.ndarray:
         """For the simultaneous NLP: dT/dtheta is the reduced gradient on the design block
         (the design-bound multipliers, rescaled from normalised to physical units)."""
-        lam = self._last.lam_x[7 * self.tr.N:]
+        lam = self._last.lam_x[design_offset(self.tr.N):]
         return -lam * self.tr.T_ref / (self.space.high - self.space.low)
 
     def _worst_violation(self, x: np.ndarray, theta: np.ndarray):
@@ -568,7 +512,7 @@ class LapOCP:
             lap_time=lap, design=np.asarray(theta, float), design_names=self.space.names,
             dT_dtheta=grad, status=stats["return_status"], iterations=int(stats["iter_count"]),
             solve_wall_s=wall, build_wall_s=self.build_s, warm_start=warm,
-            wing={"CLA": wing[0], "CDA": wing[1], "x_CoP": wing[2]},
+            wing=dict(zip(WING_OUTPUT_NAMES, wing)),
             car_aero={"CLA": aero3[0], "CDA": aero3[1], "beta_f": aero3[2]},
             traces=traces, free_design=self.free_design,
         )
