@@ -1,27 +1,35 @@
 # Build the C example against the output of `winglap export-c --out DIR`.
 #
-#   make EXPORT=/abs/path/to/DIR            -> ./winglap_example
-#   make EXPORT=DIR OUT=/tmp/build          -> /tmp/build/winglap_example
+#   make EXPORT=DIR                          -> ./winglap_example
+#   make -C examples/c EXPORT=DIR            (from the repository root: DIR relative to it)
+#   make EXPORT=DIR OUT=/tmp/build           -> /tmp/build/winglap_example
 #   make EXPORT=DIR CC=clang CFLAGS="-O2 -Wall -Werror"
 #
-# The exported library (DIR/libwinglap.a) is built first with the same CC and CFLAGS.
+# A relative EXPORT or OUT is taken from the directory make was started in (with -C too);
+# the exported library (DIR/libwinglap.a) is built first with the same CC and CFLAGS.
 ifeq ($(origin CC),default)
 CC = gcc
 endif
 CFLAGS ?= -O2 -Wall -Werror
-EXPORT ?= ../../build/winglap-c
-OUT ?= .
+EXPORT ?= $(CURDIR)/../../build/winglap-c
+OUT ?= $(CURDIR)
 
-all: $(OUT)/winglap_example
+# the directory make was started in: $(PWD) is the caller's (make -C does not change it)
+START := $(if $(PWD),$(PWD),$(CURDIR))
+absolute = $(if $(filter /%,$(1)),$(1),$(abspath $(START)/$(1)))
+EXPORT_DIR := $(call absolute,$(EXPORT))
+OUT_DIR := $(call absolute,$(OUT))
 
-$(OUT)/winglap_example: winglap_example.c $(EXPORT)/libwinglap.a $(EXPORT)/winglap.h
-	$(CC) $(CFLAGS) -I$(EXPORT) -o $@ winglap_example.c $(EXPORT)/libwinglap.a -lm
+all: $(OUT_DIR)/winglap_example
 
-$(EXPORT)/libwinglap.a: FORCE
-	$(MAKE) -C $(EXPORT) libwinglap.a CC="$(CC)" CFLAGS="$(CFLAGS)"
+$(OUT_DIR)/winglap_example: winglap_example.c $(EXPORT_DIR)/libwinglap.a $(EXPORT_DIR)/winglap.h
+	$(CC) $(CFLAGS) -I$(EXPORT_DIR) -o $@ winglap_example.c $(EXPORT_DIR)/libwinglap.a -lm
+
+$(EXPORT_DIR)/libwinglap.a: FORCE
+	$(MAKE) -C $(EXPORT_DIR) libwinglap.a CC="$(CC)" CFLAGS="$(CFLAGS)"
 
 clean:
-	rm -f $(OUT)/winglap_example
+	rm -f $(OUT_DIR)/winglap_example
 
 FORCE:
 .PHONY: all clean FORCE
