@@ -58,6 +58,28 @@ def ocp4():
     return f, float(T), np.asarray(g)
 
 
+def test_axle_grip_written_once_same_on_numpy_jax_casadi():
+    """One axle-grip function for the QSS lap, the point-mass OCP and the driver's target; its
+    JAX and CasADi values are the numpy ones to round-off."""
+    import casadi as ca
+
+    from winglap.ocp.car import pointmass
+    from winglap.ocp.shooting import driver
+
+    assert not hasattr(qss, "_axle_grip") and not hasattr(driver, "axle_grip")
+    assert qss.axle_grip is vehicle.axle_grip and pointmass.vehicle.axle_grip is vehicle.axle_grip
+    car = default_car()
+    v = np.linspace(5.0, 95.0, 19)
+    f_np = np.array(vehicle.axle_grip(car, v, 4.4, 0.42))
+    f_jax = np.array([np.asarray(g) for g in vehicle.axle_grip(car, jnp.asarray(v), 4.4, 0.42)])
+    x = ca.SX.sym("v")
+    f_ca = ca.Function("grip", [x], [ca.vertcat(*vehicle.axle_grip(car, x, 4.4, 0.42))])
+    f_cas = np.array([np.array(f_ca(vi)).ravel() for vi in v]).T
+    np.testing.assert_allclose(f_jax, f_np, rtol=1e-14)
+    np.testing.assert_allclose(f_cas, f_np, rtol=1e-14)
+    assert np.all(f_np[:, 1:] > f_np[:, :-1])  # downforce adds grip
+
+
 # --------------------------------------------------------------------------- driver's target speed
 def test_cornering_speed_closed_form_matches_qss_bisection():
     car = default_car()

@@ -17,7 +17,7 @@ from winglap.aero import DEFAULT_LAP_MODEL, get_model
 
 from winglap.ocp.car import vehicle
 from winglap.ocp.car.params import CarParams, default_car
-from winglap.ocp.car.qss import _axle_grip, qss_lap, resistance
+from winglap.ocp.car.qss import qss_lap, resistance
 
 
 def solve_point_mass(track, theta=None, ds: float = 2.0, model=DEFAULT_LAP_MODEL,
@@ -37,7 +37,7 @@ def solve_point_mass(track, theta=None, ds: float = 2.0, model=DEFAULT_LAP_MODEL
     v = ca.SX.sym("v")
     Fx = ca.SX.sym("Fx")
     k = ca.SX.sym("k")
-    gf, gr = _axle_grip(car, v, CLA, beta)
+    gf, gr = vehicle.axle_grip(car, v, CLA, beta)
     lat = car.mass * v * v * k
     Fxf, Fxr, drive = vehicle.split_longitudinal(car, Fx)
     mux = car.mu_x_over_mu_y

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from winglap.ocp.car.params import CarParams
-from winglap.ocp.car.vehicle import aero_forces, peak_mu
+from winglap.ocp.car.vehicle import aero_forces, axle_grip
 
 
 @dataclass
@@ -24,15 +24,6 @@ class QSSResult:
     v_cap: np.ndarray  # cornering speed limit [m/s]
     ax: np.ndarray  # longitudinal acceleration [m/s^2]
     lap_time: float  # [s]
-
-
-def _axle_grip(car: CarParams, v, CLA, beta_f):
-    """Peak friction force [N] of (front, rear) axle: static + aero loads, no load transfer."""
-    down, _ = aero_forces(car, CLA, 0.0, v)
-    W = car.mass * car.g
-    Fzf = W * car.b / car.wheelbase + beta_f * down
-    Fzr = W * car.a / car.wheelbase + (1.0 - beta_f) * down
-    return peak_mu(car, Fzf) * Fzf, peak_mu(car, Fzr) * Fzr
 
 
 def cornering_speed(car: CarParams, kappa, CLA, beta_f, friction_margin=1.0, v_top=150.0):
@@ -46,7 +37,7 @@ def cornering_speed(car: CarParams, kappa, CLA, beta_f, friction_margin=1.0, v_t
     hi = np.full_like(k, v_top)
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        gf, gr = _axle_grip(car, mid, CLA, beta_f)
+        gf, gr = axle_grip(car, mid, CLA, beta_f)
         lat = car.mass * mid**2 * k
         ok = (lat * car.b / car.wheelbase <= friction_margin * gf) & (lat * car.a / car.wheelbase <= friction_margin * gr)
         lo = np.where(ok, mid, lo)
@@ -62,7 +53,7 @@ def long_force_limits(car: CarParams, v, kappa, CLA, CDA, beta_f, friction_margi
     by wheel power and the traction cap; the brake force is limited by
     whichever axle saturates first under the fixed brake balance.
     """
-    gf, gr = (friction_margin * g for g in _axle_grip(car, v, CLA, beta_f))
+    gf, gr = (friction_margin * g for g in axle_grip(car, v, CLA, beta_f))
     lat = car.mass * v * v * np.abs(kappa)
     rem_f = np.sqrt(np.maximum(gf**2 - (lat * car.b / car.wheelbase) ** 2, 0.0)) * car.mu_x_over_mu_y
     rem_r = np.sqrt(np.maximum(gr**2 - (lat * car.a / car.wheelbase) ** 2, 0.0)) * car.mu_x_over_mu_y

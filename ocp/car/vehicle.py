@@ -67,6 +67,19 @@ def peak_mu(car: CarParams, Fz):
     return car.mu * (1.0 + car.load_sensitivity * (Fz - car.fz_nominal) / car.fz_nominal)
 
 
+def axle_grip(car: CarParams, v, CLA, beta_f):
+    """Peak friction force [N] of the (front, rear) axle at speed ``v`` [m/s] on its static
+    + aero load (downforce split by ``beta_f``; no load transfer): mu(Fz) Fz per axle.
+
+    The grip of the quasi-steady lap, the point-mass OCP and the shooting driver's target.
+    """
+    down, _ = aero_forces(car, CLA, 0.0, v)
+    W = car.mass * car.g
+    Fzf = W * car.b / car.wheelbase + beta_f * down
+    Fzr = W * car.a / car.wheelbase + (1.0 - beta_f) * down
+    return peak_mu(car, Fzf) * Fzf, peak_mu(car, Fzr) * Fzr
+
+
 def magic_formula(car: CarParams, alpha, Fz):
     """Pure lateral force [N] of an axle at slip angle ``alpha`` [rad] and load ``Fz`` [N]."""
     D = peak_mu(car, Fz) * Fz

@@ -36,15 +36,6 @@ REM_EPS = 1.0e3**2  # [N^2] smoothing of the remaining-grip sqrt
 V_SMOOTH = 0.3  # [m/s] smoothing of min(cornering speed, braking envelope)
 
 
-def axle_grip(car: CarParams, v, CLA, beta_f):
-    """Peak friction force [N] of the (front, rear) axle on static + aero load (as ocp.qss)."""
-    down, _ = vehicle.aero_forces(car, CLA, 0.0, v)
-    W = car.mass * car.g
-    Fzf = W * car.b / car.wheelbase + beta_f * down
-    Fzr = W * car.a / car.wheelbase + (1.0 - beta_f) * down
-    return vehicle.peak_mu(car, Fzf) * Fzf, vehicle.peak_mu(car, Fzr) * Fzr
-
-
 def _axle_speed_sq(car: CarParams, kabs, A, Bq, share, margin):
     """Largest v^2 with m v^2 |kappa| share <= margin * mu(Fz) Fz, Fz = A + Bq v^2 (closed form)."""
     k = margin * car.mu
@@ -70,7 +61,7 @@ def cornering_speed(car: CarParams, kappa, CLA, beta_f, margin=1.0):
 
 def brake_decel(car: CarParams, v, kappa, CLA, CDA, beta_f, margin=1.0):
     """Deceleration [m/s^2] available at speed v on curvature kappa (brakes + drag + rolling)."""
-    gf, gr = axle_grip(car, v, CLA, beta_f)
+    gf, gr = vehicle.axle_grip(car, v, CLA, beta_f)
     gf, gr = margin * gf, margin * gr
     lat = car.mass * v * v * jnp.abs(kappa)
     l = car.wheelbase
