@@ -16,7 +16,6 @@ from winglap.aero import REAR_WING, DesignError, ExternalAeroError, ExternalAero
 from winglap.studies.optimise import lap_optimal_outer, ld_max
 from winglap.ocp.solver.lap import IpoptSettings, LapOCP
 from winglap.studies.external_trust_region import fit_curvatures, lap_optimal_trust_region, lap_sensitivity
-from winglap.tracks import load_track
 
 SP = REAR_WING
 SYM = get_model("seed-incar")
@@ -39,11 +38,6 @@ DESIGN = SP.from_mapping({"chord": 0.22, "flap2_deg": 28.0, "gurney_mm": 0.0, "t
                           "leading_edge_radius_mult": 1.2, "wing_AoA_deg": 6.0, "dihedral_deg": 4.0})
 DS = 5.0
 IPOPT = IpoptSettings(tol=1e-10)
-
-
-@pytest.fixture(scope="module")
-def s3100():
-    return load_track("synthetic-3100")
 
 
 @pytest.fixture(scope="module")

@@ -1,14 +1,11 @@
-"""The command-line contract (SPEC section 10): JSON objects, summaries, one-line errors."""
+"""The command-line contract: JSON objects, summaries, one-line errors."""
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from winglap.cli import main
-
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "tracks"
 
 
 def run(capsys, *argv):
@@ -56,19 +53,30 @@ def test_unknown_track_is_one_line_error(capsys):
     assert rc != 0 and err.count("\n") == 1 and "no-such-track" in err
 
 
-def test_track_show_downloads_a_named_circuit(tmp_path, monkeypatch, capsys):
-    if not (SHARED / "Monza.csv").exists():
-        pytest.skip("../shared/tracks not present")
+def test_track_show_downloads_a_named_circuit(shared_tracks, tmp_path, monkeypatch, capsys):
+    if not (shared_tracks / "Monza.csv").exists():
+        pytest.skip("Monza.csv not in the reference circuits")
     from test_tracks_download import serve
 
     monkeypatch.setenv("WINGLAP_CACHE_DIR", str(tmp_path / "cache"))
-    with serve(SHARED) as (url, log):
+    with serve(shared_tracks) as (url, log):
         monkeypatch.setenv("WINGLAP_TRACKS_URL", url)
         rc, out, _ = run(capsys, "track", "show", "Monza", "--json")
     d = json.loads(out)
     assert rc == 0 and log == ["/Monza.csv"] and d["name"] == "Monza"
     assert 5700 < d["length_m"] < 5850 and d["closure_error_m"] < 0.1
     assert (tmp_path / "cache" / "Monza.csv").exists()
+
+
+def test_tracks_url_may_be_a_local_folder(shared_tracks, tmp_path, monkeypatch, capsys):
+    """WINGLAP_TRACKS_URL as a file:// URL of a folder of <Name>.csv files (what the README says)."""
+    if not (shared_tracks / "Monza.csv").exists():
+        pytest.skip("Monza.csv not in the reference circuits")
+    monkeypatch.setenv("WINGLAP_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("WINGLAP_TRACKS_URL", shared_tracks.as_uri())
+    rc, out, _ = run(capsys, "track", "show", "Monza", "--json")
+    assert rc == 0 and json.loads(out)["name"] == "Monza"
+    assert (tmp_path / "cache" / "Monza.csv").read_bytes() == (shared_tracks / "Monza.csv").read_bytes()
 
 
 def test_solve_json_contract(tmp_path):

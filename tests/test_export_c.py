@@ -18,7 +18,6 @@ from winglap.ocp.export_c.codegen import CompilerError, aero_cfunctions, export_
 from winglap.ocp.car.params import default_car
 from winglap.ocp.solver.lap import LapOCP
 from winglap.ocp.nlp.transcription import node_function
-from winglap.tracks import load_track
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "c"
@@ -27,11 +26,6 @@ RTOL = 1e-12
 
 needs_cc = pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc").split()[0]) is None or shutil.which("make") is None,
                               reason="needs the system C compiler ($CC, default gcc) and make")
-
-
-@pytest.fixture(scope="module")
-def s3100():
-    return load_track("synthetic-3100")
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,6 @@ import pytest
 from winglap.aero import REAR_WING
 from winglap.studies.lap_plots import gradient_per_range, plot_all, plot_speed
 from winglap.ocp.solver.lap import LapOCP
-from winglap.tracks import load_track
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 # (width, height) [px]: figure size [in] x 120 dpi
@@ -21,13 +20,8 @@ EXPECTED_PX = {
 
 
 @pytest.fixture(scope="module")
-def track():
-    return load_track("synthetic-3100")
-
-
-@pytest.fixture(scope="module")
-def result(track):
-    return LapOCP(track, ds=5.0).solve()  # coarse grid: a quick solve
+def result(s3100):
+    return LapOCP(s3100, ds=5.0).solve()  # coarse grid: a quick solve
 
 
 def _check_png(path, size):
@@ -39,8 +33,8 @@ def _check_png(path, size):
     assert float(np.std(img[..., :3])) > 0.05  # not a blank canvas
 
 
-def test_plot_all(result, track, tmp_path):
-    out = plot_all(result, track, tmp_path / "plots")
+def test_plot_all(result, s3100, tmp_path):
+    out = plot_all(result, s3100, tmp_path / "plots")
     assert set(out) == set(EXPECTED_PX)
     for key, path in out.items():
         assert path.name == f"{key}.png"

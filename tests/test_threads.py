@@ -7,12 +7,6 @@ from winglap.ocp.solver import race
 from winglap.ocp.solver.blas import blas_threads, openblas_handles
 from winglap.ocp.nlp.derivatives import nlp_derivative_builder
 from winglap.ocp.solver.lap import WARM_MUMPS, IpoptSettings, LapOCP
-from winglap.tracks import load_track
-
-
-@pytest.fixture(scope="module")
-def s3100():
-    return load_track("synthetic-3100")
 
 
 def _outs(r):
