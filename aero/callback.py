@@ -2,13 +2,13 @@
 
 :class:`ExternalAeroModel` wraps any Python/NumPy function
 ``theta (n,) -> (CLA, CDA, x_CoP)`` of the wing (a CFD run, a panel code, a
-fitted map) as an :class:`~aero.models.AeroModel`, so it can be handed to
+fitted map) as an :class:`~winglap.aero.base.AeroModel`, so it can be handed to
 ``LapOCP(track, ds, model=...)`` and every study like the symbolic models.
 Its 3 x n Jacobian is either supplied by the user (``jacobian=callable``) or
 taken by central finite differences in normalised design coordinates
 (``jacobian="fd"``, step ``fd_step``; second-order one-sided differences at
 a bound, so the wrapped solver is never asked for a design outside the box).
-The wing values are composed into car aero by :func:`aero.compose.compose`,
+The wing values are composed into car aero by :func:`winglap.aero.composition.compose`,
 exactly like the symbolic models.
 
 How the lap OCP uses it (the *parameter route*)
@@ -27,7 +27,7 @@ needed.  What is *not* available is ``d2T/dtheta2`` (it would need the wing's
 second derivatives): ``LapOCP.design_hessian`` refuses an external model, and
 the simultaneous (free-design) NLP is refused too.  The lap-time Hessian in
 the wing values, ``d2T/da2``, is exact (``LapOCP.output_hessian``); the
-trust-region scheme of :mod:`ocp.surrogate_tr` builds on it.
+trust-region scheme of :mod:`winglap.studies.external_trust_region` builds on it.
 
 Where the ``casadi.Callback`` is used
 -------------------------------------
@@ -35,7 +35,7 @@ Where the ``casadi.Callback`` is used
 on an MX symbol) returns :class:`WingCallback`, a ``casadi.Callback`` with
 ``get_jacobian`` (a second callback that returns the 3 x n Jacobian of the
 wrapped solver), for any CasADi **MX** graph that needs the wing in the design
-with first derivatives, e.g. :func:`ocp.optimise.ld_max` with an external
+with first derivatives, e.g. :func:`winglap.studies.optimise.ld_max` with an external
 model.  The Jacobian callback has no derivatives of its own: a graph that
 asks for second derivatives of the wing (an exact Hessian in theta) fails with
 CasADi's "Derivatives cannot be calculated for jac_..." error.  SX graphs
@@ -116,7 +116,7 @@ class ExternalAeroModel(AeroModel):
         called with the validated physical design (a float array of the
         space's length, a fresh copy) and returning CLA [m^2], CDA [m^2] and
         x_CoP [-] as a length-3 sequence, a mapping with those keys, or a
-        :class:`~aero.surrogate.WingAero`.
+        :class:`~winglap.aero.surrogate.WingAero`.
     jacobian:
         ``"fd"`` (central finite differences in normalised coordinates) or a
         callable ``theta -> (3, n)`` array of ``d(CLA, CDA, x_CoP)/d theta`` in

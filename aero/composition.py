@@ -1,4 +1,4 @@
-"""Wing-to-car composition (SPEC section 4, additive)."""
+"""Wing-to-car composition: the rest of the car's aero plus the rear wing (additive)."""
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -9,7 +9,7 @@ shells, as CAD exports them); no two bodies share a vertex.
 
 Frame of the STL (the car's): x aft from the root leading edge of the
 mainplane, y to the right, z up from the ground.  The geometry follows the
-``vlm`` model (aero/vlm.py): element chords, gaps, overlaps, incidences, camber,
+``vlm`` model (aero/vlm/): element chords, gaps, overlaps, incidences, camber,
 sweep, dihedral and clearance; the twist and washout distribution rotates each
 section about its mainplane leading edge.  Numpy only.
 """
@@ -34,7 +34,7 @@ class WingGeometry:
     tips, thickness [m], extent beyond the element stack in x (ahead, behind) and
     z (below, above) as fractions of the mainplane chord; n_chord: points per
     surface side of a section; n_span: sections across the full span; n_height:
-    sections up the endplate.  The rest comes from aero/vlm.py.
+    sections up the endplate.  The rest comes from aero/vlm/.
     """
 
     chord_fractions: tuple[float, ...] = vlm.CHORD_FRACTIONS

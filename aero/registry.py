@@ -10,7 +10,7 @@ from .surrogate import K_D_INCAR, K_L_INCAR, WingAero, seed_wing
 
 
 class SeedModel(AeroModel):
-    """SPEC section 3 surrogate, optionally scaled to in-car magnitudes."""
+    """The reference surrogate, optionally scaled to in-car magnitudes."""
 
     symbolic = True
 
@@ -25,12 +25,12 @@ class SeedModel(AeroModel):
 
 
 _REGISTRY: dict[str, Callable[[], AeroModel]] = {
-    "seed": lambda: SeedModel("seed", description="SPEC section 3 surrogate, verbatim"),
+    "seed": lambda: SeedModel("seed", description="the reference surrogate, verbatim"),
     "seed-incar": lambda: SeedModel(
         "seed-incar", K_L_INCAR, K_D_INCAR,
-        description="SPEC section 3 surrogate scaled so the baseline wing carries CLA 1.45, CDA 0.49",
+        description="the reference surrogate scaled so the baseline wing carries CLA 1.45, CDA 0.49",
     ),
-    # multi-element vortex lattice with ground effect (aero/vlm.py), imported on first use
+    # multi-element vortex lattice with ground effect (aero/vlm/), imported on first use
     "vlm": lambda: importlib.import_module(".vlm", __package__).VLMModel(),
 }
 _INSTANCES: dict[str, AeroModel] = {}
@@ -50,7 +50,7 @@ def get_model(name: str | AeroModel = DEFAULT_LAP_MODEL) -> AeroModel:
     """A model instance by name (or the instance itself).
 
     ``external:module:function[:jacobian_function]`` wraps a Python function
-    as an :class:`aero.callback.ExternalAeroModel` (finite-difference Jacobian
+    as an :class:`winglap.aero.callback.ExternalAeroModel` (finite-difference Jacobian
     unless a Jacobian function is named).
     """
     if isinstance(name, AeroModel):

@@ -1,7 +1,7 @@
-"""The reference wing surrogate of SPEC section 3 ("seed"), written once.
+"""The reference wing surrogate ("seed"), written once.
 
 The equations run unchanged on NumPy scalars/arrays, CasADi SX/MX symbols and
-JAX arrays (see :mod:`aero.xp`).  ``seed`` is the verbatim reproduction
+JAX arrays (see :mod:`winglap.aero.xp`).  ``seed`` is the verbatim reproduction
 target; ``seed-incar`` scales CLA and CDA by the constant factors that make the
 baseline wing carry what the car composition assumes (CLA 1.45 m^2, CDA
 0.49 m^2), and leaves the L/D-max design unchanged.
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 from . import xp
 
-# SPEC section 3 constants
+# constants of the reference surrogate
 RHO = 1.225  # kg/m^3
 A0 = 2.0 * xp.pi  # lift-curve slope [1/rad]
 CD0 = 0.012
@@ -22,7 +22,7 @@ K_T = 0.20
 K_G = 0.018
 K_CF = 0.018  # rad of alpha per rad of flap
 
-# in-car scaling (SPEC section 3): baseline wing carries CLA 1.45, CDA 0.49
+# in-car scaling: the baseline wing carries CLA 1.45, CDA 0.49
 K_L_INCAR = 1.45 / 0.119438
 K_D_INCAR = 0.49 / 0.0077809
 
@@ -41,7 +41,7 @@ class WingAero:
 
 
 def seed_wing(d: dict, k_L: float = 1.0, k_D: float = 1.0) -> WingAero:
-    """SPEC section 3 surrogate on a design ``d`` given as ``{name: value}``.
+    """The reference surrogate on a design ``d`` given as ``{name: value}``.
 
     Angles in degrees, lengths in metres, gurney and trailing-edge thickness in
     millimetres (the design space's units).  ``k_L`` and ``k_D`` scale CLA and

@@ -1,7 +1,7 @@
 """External wing solver: agreement with the symbolic path, and the calls of the two design loops.
 
 The reference surrogate (seed-incar), evaluated by NumPy, is wrapped as an
-external solver (:class:`aero.callback.ExternalAeroModel`) and counted.
+external solver (:class:`winglap.aero.callback.ExternalAeroModel`) and counted.
 
 1. Agreement: lap time and dT/dtheta through the wrapper (supplied Jacobian
    and central finite differences) against the symbolic model, at the
@@ -9,7 +9,7 @@ external solver (:class:`aero.callback.ExternalAeroModel`) and counted.
 2. The lap-optimal wing on synthetic-3100 twice: the plain outer loop
    (``lap_optimal_outer``, L-BFGS-B, one wing value + one Jacobian per lap
    solve) and the trust region on a local wing model
-   (``ocp.surrogate_tr.lap_optimal_trust_region``).  Prints the wing-solver
+   (``winglap.studies.external_trust_region.lap_optimal_trust_region``).  Prints the wing-solver
    calls of both (value, finite-difference and Jacobian calls; a Jacobian
    call counts as one call), their ratio, the optima and their difference
    in normalised coordinates (all variables, and those whose 1e-2 move

@@ -1,4 +1,4 @@
-"""Reference surrogate (SPEC 3), composition (SPEC 4), design space (SPEC 2)."""
+"""Reference surrogate, composition, design space."""
 import casadi as ca
 import jax
 import jax.numpy as jnp

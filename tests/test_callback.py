@@ -297,7 +297,7 @@ def test_trust_region_needs_an_external_model(s3100):
 
 @pytest.mark.slow
 def test_trust_region_reaches_the_outer_loop_optimum_with_few_calls(s3100):
-    """Item 4 of issue 7 at a coarse grid: same optimum (1e-2 normalised on the variables that
+    """At a coarse grid: same optimum (1e-2 normalised on the variables that
     matter for the lap time), at most 40 % of the plain outer loop's wing-solver calls."""
     ds = 10.0
     ext_p = ExternalAeroModel(seed_numpy, seed_jacobian, name="plain")

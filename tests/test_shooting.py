@@ -91,7 +91,7 @@ def test_cornering_speed_closed_form_matches_qss_bisection():
 
 
 def _numpy_braking_envelope(car, k, ds, CLA, CDA, beta, margin):
-    """Backward sweep of the QSS model (ocp.qss force limits), from the slowest node round the lap."""
+    """Backward sweep of the QSS model (qss force limits), from the slowest node round the lap."""
     v_cap = qss.cornering_speed(car, k, CLA, beta, margin)
     N = len(k)
     start = int(np.argmin(v_cap))
@@ -156,7 +156,7 @@ def test_lap_synthetic_3100_physics_and_limits(sim3100, lap3100):
 
 
 def test_same_physics_as_the_ocp(sim3100, lap3100):
-    """Re-evaluating ocp.vehicle on the recorded states and controls reproduces the trajectory."""
+    """Re-evaluating the vehicle model on the recorded states and controls reproduces the trajectory."""
     car, tr = default_car(), lap3100.traces
     a = lap3100.car_aero
     b = vehicle.body_dynamics(car, tr["vx"], tr["vy"], tr["r"], tr["delta"], tr["Fx"], a["CLA"], a["CDA"],
@@ -289,7 +289,7 @@ def test_replay_of_ocp_controls(ocp4):
     open_loop = replay_ocp(res, tr)
     assert open_loop.scheme == "trapezoid" and open_loop.feedback is None
     assert abs(open_loop.rel_error) < 0.005
-    assert abs(open_loop.rel_error) < 1e-5  # in fact to the solver tolerance (measured 1e-7 level)
+    assert abs(open_loop.rel_error) < 1e-5  # in fact to the solver tolerance
     assert open_loop.centre_on_track and open_loop.max_bound_excess_m < 1e-3
     assert open_loop.max_n_drift_m < 0.01
     assert open_loop.max_steer_correction == 0.0

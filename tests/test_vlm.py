@@ -1,6 +1,6 @@
 """Validation of the ``vlm`` aero model (aero/vlm/).
 
-Numbers measured when these tests were written are quoted in docs/vlm.md.
+The values the model gives against each reference are quoted in docs/vlm.md.
 """
 from __future__ import annotations
 
@@ -106,9 +106,9 @@ def test_lifting_line_elliptic_wing_AR20():
                   Panelling(n_span=20, n_chord=(1,), cosine_weight=1.0))
     CL, CDi = res.CLA / S, res.CDiA / S
     CL_llt = 2 * math.pi * ALPHA * AR / (AR + 2)
-    assert abs(CL / CL_llt - 1) < 0.02  # measured -1.3 % (lifting-surface effect, cf. Helmbold)
-    assert abs(CDi / (CL**2 / (math.pi * AR)) - 1) < 0.02  # at the same lift: measured +0.03 % (0.026 %)
-    assert abs(CDi / (CL_llt**2 / (math.pi * AR)) - 1) < 0.03  # at the same alpha: measured -2.5 %
+    assert abs(CL / CL_llt - 1) < 0.02  # the lattice gives -1.3 % (lifting-surface effect, cf. Helmbold)
+    assert abs(CDi / (CL**2 / (math.pi * AR)) - 1) < 0.02  # at the same lift: +0.03 % (0.026 %)
+    assert abs(CDi / (CL_llt**2 / (math.pi * AR)) - 1) < 0.03  # at the same alpha: -2.5 %
 
 
 def test_lifting_line_rectangular_wing_AR20():
@@ -117,9 +117,9 @@ def test_lifting_line_rectangular_wing_AR20():
     res = lattice([Element(0.0, 0.0, 1.0, ALPHA)], Planform(AR / 2), Panelling(n_span=20, n_chord=(1,)))
     CL, CDi = res.CLA / AR, res.CDiA / AR
     CL_llt, CDi_llt = _glauert_rectangular(AR, ALPHA)
-    assert abs(CL / CL_llt - 1) < 0.02  # measured -1.6 %
+    assert abs(CL / CL_llt - 1) < 0.02  # the lattice gives -1.6 %
     # induced drag at equal lift: lifting-surface theory (and aerosandbox's VLM) load
-    # the rectangular tip less than lifting-line theory: measured -4.8 %
+    # the rectangular tip less than lifting-line theory: -4.8 %
     assert abs((CDi / CL**2) / (CDi_llt / CL_llt**2) - 1) < 0.06
 
 
@@ -136,7 +136,7 @@ def test_section_model_thin_airfoil_and_convergence():
     # one lumped vortex: 2 pi sin(alpha + atan(2 m)) exactly (the 1/4-3/4 rule)
     assert cl[1] == pytest.approx(2 * math.pi * math.sin(ALPHA + math.atan(2 * m)), rel=1e-12)
     # 16 vortices vs linearised thin-airfoil theory 2 pi (alpha + 2 m): the boundary
-    # condition uses the sine of the local slope angle (measured -1.4 %)
+    # condition uses the sine of the local slope angle (-1.4 %)
     assert cl[16] == pytest.approx(2 * math.pi * (ALPHA + 2 * m), rel=0.02)
     els = wing_elements(SP.unpack(BASE))
     cls = []
@@ -166,8 +166,8 @@ def test_swept_wing_against_aerosandbox():
     ref = vlm.run()
     res = lattice([Element(0.0, 0.0, c, ALPHA)], Planform(b / 2, sweep=math.radians(sweep)),
                   Panelling(n_span=16, n_chord=(1,)))
-    assert res.CLA / (b * c) == pytest.approx(float(ref["CL"]), rel=0.03)  # measured -0.1 %
-    assert res.CDiA / (b * c) == pytest.approx(float(ref["CD"]), rel=0.03)  # measured +0.5 %
+    assert res.CLA / (b * c) == pytest.approx(float(ref["CL"]), rel=0.03)  # the lattice gives -0.1 %
+    assert res.CDiA / (b * c) == pytest.approx(float(ref["CD"]), rel=0.03)  # the lattice gives +0.5 %
 
 
 # ---------------------------------------------------------------------------
@@ -181,7 +181,7 @@ def test_ground_effect_monotone_and_free_air_limit():
     assert all(a > b for a, b in zip(cla, cla[1:])), cla  # CL rises as the clearance falls
     assert all(c > free for c in cla)
     assert cla[-1] == pytest.approx(free, rel=2e-4)
-    assert cla[heights.index(H_CLEARANCE)] / free - 1 == pytest.approx(0.047, abs=0.02)  # measured +4.7 %
+    assert cla[heights.index(H_CLEARANCE)] / free - 1 == pytest.approx(0.047, abs=0.02)  # the lattice gives +4.7 %
 
 
 def test_single_wing_ground_effect_raises_lift_and_cuts_induced_drag():
@@ -197,7 +197,7 @@ def test_lumped_ground_images_match_full_images():
     d = SP.unpack(BASE)
     full = rear_wing_lattice(d, Panelling(lump_images=False))
     lump = rear_wing_lattice(d, Panelling(lump_images=True))
-    assert float(lump.CLA) == pytest.approx(float(full.CLA), rel=2e-3)  # measured 6e-4
+    assert float(lump.CLA) == pytest.approx(float(full.CLA), rel=2e-3)  # the lattice gives 6e-4
     assert float(lump.CDiA) == pytest.approx(float(full.CDiA), rel=2e-3)
 
 
@@ -220,8 +220,8 @@ def test_mesh_convergence_of_CLA():
     d = SP.unpack(BASE)
     r0 = rear_wing_lattice(d, DEFAULT_PANELLING)
     r1 = rear_wing_lattice(d, DEFAULT_PANELLING.finer(2))
-    assert float(r1.CLA) / float(r0.CLA) - 1 == pytest.approx(0.0, abs=0.01)  # measured +0.62 %
-    assert float(r1.CDiA) / float(r0.CDiA) - 1 == pytest.approx(0.0, abs=0.02)  # measured +1.1 %
+    assert float(r1.CLA) / float(r0.CLA) - 1 == pytest.approx(0.0, abs=0.01)  # the lattice gives +0.62 %
+    assert float(r1.CDiA) / float(r0.CDiA) - 1 == pytest.approx(0.0, abs=0.02)  # the lattice gives +1.1 %
 
 
 # ---------------------------------------------------------------------------
@@ -240,8 +240,8 @@ def test_registry_and_interface(model, fun):
 def test_baseline_magnitude_is_that_of_an_f1_rear_wing(model):
     """Baseline CLA in the band of a real F1 rear wing, 0.9-1.5 m^2.
 
-    A 2022+ F1 car carries CLA ~3.5 m^2 (SPEC section 4); public figures put the
-    rear wing at ~20 % (f1newbie.com glossary "rear wing") to ~40 % (SPEC's
+    A 2022+ F1 car carries CLA ~3.5 m^2 (the car composition); public figures put the
+    rear wing at ~20 % (f1newbie.com glossary "rear wing") to ~40 % (the car
     composition: 1.45 of 3.5 m^2) of it.  The lattice has free tips (no
     endplate panels), which keeps it at the low end of the band.
     """
@@ -316,11 +316,11 @@ def test_vlm_lap_on_both_aero_routes(model):
     sym = LapOCP(trk, ds=10.0, model=model, aero_route="symbolic")
     assert par.parameter_route and not sym.parameter_route
     rp, rs = par.solve(th), sym.solve(th)
-    assert rp.lap_time == pytest.approx(rs.lap_time, rel=1e-12)  # measured: identical
+    assert rp.lap_time == pytest.approx(rs.lap_time, rel=1e-12)  # identical
     g = np.abs(rs.dT_dtheta).max()
-    assert np.abs(rp.dT_dtheta - rs.dT_dtheta).max() <= 1e-10 * g  # measured 2e-15
+    assert np.abs(rp.dT_dtheta - rs.dT_dtheta).max() <= 1e-10 * g  # the lattice gives 2e-15
     Hp, Hs = par.design_hessian(), sym.design_hessian()
-    assert np.abs(Hp - Hs).max() <= 1e-10 * np.abs(Hs).max()  # measured 7e-15
+    assert np.abs(Hp - Hs).max() <= 1e-10 * np.abs(Hs).max()  # the lattice gives 7e-15
 
 
 def test_jax_backend_agrees():

@@ -8,7 +8,7 @@ from winglap.aero.surrogate import CD0, K_G, K_T
 
 
 def profile_drag_coefficient(d: Mapping[str, Any]):
-    """The reference surrogate's empirical profile-drag coefficient (SPEC section 3) [-].
+    """The reference surrogate's empirical profile-drag coefficient [-].
 
     Cd0 (1 + k_t (te - 2)^2 + k_g (gurney / 10)^2) (1 - 0.1 (trip - 0.05)) (1 + 0.05 (le - 1)^2).
     """

@@ -32,11 +32,11 @@ class VLMModel(AeroModel):
 
     name = "vlm"
     symbolic = True
-    # a fixed-design lap NLP takes the wing values as parameters: the lattice graph (~90k
-    # operations, ~1 s to build, ~0.5 s more for its Jacobian) stays out of the NLP and is
-    # evaluated once per solve on numpy; the simultaneous NLP still inlines the expressions
+    # a fixed-design lap NLP takes the wing values as parameters: the lattice graph (large and
+    # slow to build, see docs/vlm.md) stays out of the NLP and is evaluated once per solve on
+    # numpy; the simultaneous NLP still inlines the expressions
     parameter_route = True
-    description = "multi-element vortex lattice (mainplane + 2 flaps) with ground images (aero/vlm.py)"
+    description = "multi-element vortex lattice (mainplane + 2 flaps) with ground images (aero/vlm/)"
 
     def __init__(self, panelling: Panelling = DEFAULT_PANELLING, clearance: float | None = H_CLEARANCE):
         self.panelling = panelling
@@ -50,8 +50,8 @@ class VLMModel(AeroModel):
         subtraction, so no step-size trade-off), because every operation of the
         lattice is complex-analytic on the design (products, quotients, sqrt,
         trigonometry and a dense linear solve; no abs or branches on the design).
-        n numpy evaluations, ~35 ms, against ~1.5 s to build the CasADi Jacobian
-        once; agreement with CasADi's AD to ~1e-13 is tested.  The last design's
+        n numpy evaluations (far cheaper than building the CasADi Jacobian; timings
+        in docs/vlm.md); agreement with CasADi's AD is tested.  The last design's
         Jacobian is cached.
         """
         theta = self.space.validate(theta)
@@ -77,7 +77,7 @@ class VLMModel(AeroModel):
         CLA = res.CLA
         CDA = res.CDiA / endplate_factor(d) + profile_drag_coefficient(d) * c_sum * d["span"]
         x_cop = res.x_cp_local / c_sum
-        if isinstance(CLA, ca.SX):  # common-subexpression elimination: ~20 % fewer operations
+        if isinstance(CLA, ca.SX):  # common-subexpression elimination: fewer operations
             out = ca.cse(ca.vertcat(CLA, CDA, x_cop))
             CLA, CDA, x_cop = out[0], out[1], out[2]
         return WingAero(CLA=CLA, CDA=CDA, x_CoP=x_cop)

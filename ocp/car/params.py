@@ -1,7 +1,7 @@
 """The car parameter set: one documented set of numbers with units and sources.
 
 Every number the vehicle model uses lives here, in one schema, and is read
-from / written to a TOML file (``ocp/data/f1_2022.toml`` is the bundled
+from / written to a TOML file (``ocp/car/data/f1_2022.toml`` is the bundled
 baseline).  Loading validates: a missing or unknown key, a value outside its
 plausible range (which also catches a wrong unit: a mass of 0.83 means tonnes
 were written for kilograms) or a negative mass is refused with an error that
@@ -35,30 +35,30 @@ class Spec:
 
 # (section, key, unit, plausible range, meaning and source)
 SCHEMA: tuple[Spec, ...] = (
-    Spec("chassis", "mass", "kg", 500, 1500, "car with driver; FIA 2022 F1 minimum 798 kg + ~30 kg fuel margin (SPEC 5: 830)"),
+    Spec("chassis", "mass", "kg", 500, 1500, "car with driver; FIA 2022 F1 minimum 798 kg + ~30 kg fuel margin (reference car: 830)"),
     Spec("chassis", "yaw_inertia", "kg m^2", 300, 3000, "yaw moment of inertia; ~1200 for a 2022 F1 car (Perantoni & Limebeer 2014 use 1200)"),
-    Spec("chassis", "wheelbase", "m", 2.0, 4.5, "2022 F1 wheelbase ~3.6 m (SPEC 5)"),
+    Spec("chassis", "wheelbase", "m", 2.0, 4.5, "2022 F1 wheelbase ~3.6 m"),
     Spec("chassis", "weight_front", "-", 0.3, 0.7, "static weight share on the front axle; FIA 2022 regs fix ~0.445"),
-    Spec("chassis", "cog_height", "m", 0.15, 0.6, "centre-of-gravity height ~0.30 m (SPEC 5)"),
+    Spec("chassis", "cog_height", "m", 0.15, 0.6, "centre-of-gravity height ~0.30 m"),
     Spec("chassis", "half_width", "m", 0.5, 1.2, "half the car width (2.0 m max, FIA 2022) used as track-edge margin"),
     Spec("chassis", "rolling_resistance", "-", 0.0, 0.05, "rolling resistance coefficient on the total normal load; F1 tyres ~0.01-0.015"),
-    Spec("environment", "rho", "kg/m^3", 0.9, 1.4, "air density (SPEC 5: 1.225)"),
+    Spec("environment", "rho", "kg/m^3", 0.9, 1.4, "air density (ISA sea level: 1.225)"),
     Spec("environment", "g", "m/s^2", 9.7, 9.9, "gravitational acceleration"),
-    Spec("tyre", "mu", "-", 0.5, 3.0, "peak friction at the nominal load (SPEC 5: 1.7)"),
+    Spec("tyre", "mu", "-", 0.5, 3.0, "peak friction at the nominal load (reference car: 1.7)"),
     Spec("tyre", "load_sensitivity", "-", -0.5, 0.0, "d(mu)/mu per unit relative load change (Pacejka pDy2); -0.05 typical of slicks"),
     Spec("tyre", "fz_nominal", "N", 1000, 20000, "nominal axle load Fz0 for load sensitivity; 2 x 3000 N per tyre"),
     Spec("tyre", "B", "1/rad", 3, 40, "magic-formula stiffness factor (peak near 6 deg slip with C=1.6)"),
     Spec("tyre", "C", "-", 1.0, 2.0, "magic-formula shape factor (lateral ~1.3-1.6)"),
     Spec("tyre", "E", "-", -2.0, 1.0, "magic-formula curvature factor"),
     Spec("tyre", "mu_x_over_mu_y", "-", 0.7, 1.3, "friction-ellipse aspect ratio, longitudinal over lateral peak"),
-    Spec("powertrain", "power_max", "W", 1e5, 1.5e6, "peak power, ICE ~560 kW + MGU-K 120 kW + deployment margin (SPEC 5: about 750 kW)"),
+    Spec("powertrain", "power_max", "W", 1e5, 1.5e6, "peak power, ICE ~560 kW + MGU-K 120 kW + deployment margin (reference car: about 750 kW)"),
     Spec("powertrain", "driveline_efficiency", "-", 0.5, 1.0, "crank-to-wheel efficiency of gearbox and differential (~0.92)"),
     Spec("powertrain", "drive_force_max", "N", 1e3, 5e4, "traction-force cap (first-gear torque limit: ~600 N m x 17 overall ratio x 0.92 / 0.36 m)"),
     Spec("powertrain", "wheel_radius", "m", 0.2, 0.5, "rear tyre rolling radius (18-inch wheels, 720 mm tyre)"),
     Spec("powertrain", "final_drive", "-", 1.0, 10.0, "final-drive ratio"),
     Spec("powertrain", "rpm_max", "1/min", 5000, 20000, "engine speed limit (FIA: 15000; power peak ~11500)"),
     Spec("powertrain", "rpm_shift_down", "1/min", 3000, 18000, "the shooting driver's downshift engine speed"),
-    Spec("powertrain", "gear_1", "-", 0.5, 6.0, "gear ratios 1-7 (8 forward in real 2022 cars; SPEC 5 asks for 7)"),
+    Spec("powertrain", "gear_1", "-", 0.5, 6.0, "gear ratios 1-7 (8 forward in real 2022 cars; the reference car has 7)"),
     Spec("powertrain", "gear_2", "-", 0.5, 6.0, ""),
     Spec("powertrain", "gear_3", "-", 0.5, 6.0, ""),
     Spec("powertrain", "gear_4", "-", 0.5, 6.0, ""),

@@ -3,7 +3,7 @@
 The car follows the reference line (n = 0); the state is the speed v(s), the
 control the longitudinal force command Fx.  Each axle has a friction ellipse
 on its static + aero load (no load transfer) and carries its yaw-balance share
-of ``m v^2 kappa`` -- the same limits as :mod:`ocp.qss` (the functions are
+of ``m v^2 kappa`` -- the same limits as :mod:`winglap.ocp.car.qss` (the functions are
 shared) -- the rear axle drives under the wheel-power limit, braking follows
 the brake balance.  Trapezoidal collocation on the same periodic grid as the
 full OCP.

@@ -72,7 +72,7 @@ def _scalar_accel(car: CarParams, CLA: float, CDA: float, beta_f: float, frictio
     """``accel(v, kappa, forward)`` [m/s^2] on Python floats for the sequential sweeps: the
     drive (forward) or brake (backward) acceleration of :func:`long_force_limits` and
     :func:`resistance`, the same arithmetic in the same order (so the same bits), without
-    numpy's per-call overhead on scalars (the sweeps were 0.7 s of a 3.6-s cold solve)."""
+    numpy's per-call overhead on scalars."""
     rho_half, mass, g, l = 0.5 * car.rho, car.mass, car.g, car.wheelbase
     a, b, mu, ls, fzn = car.a, car.b, car.mu, car.load_sensitivity, car.fz_nominal
     mux, crr, bb = car.mu_x_over_mu_y, car.rolling_resistance, car.brake_balance

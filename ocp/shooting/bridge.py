@@ -12,7 +12,7 @@ flows through code that JAX never sees.
   ``ShootingLap(..., wing_fn=external_wing(...))``.
 * :func:`make_lap_time_ocp` / :func:`lap_time_ocp` make the minimum-time OCP
   a JAX function of the design: the value is an Ipopt solve
-  (:class:`ocp.solve.LapOCP`), the VJP is the multiplier gradient
+  (:class:`winglap.ocp.solver.lap.LapOCP`), the VJP is the multiplier gradient
   ``LapResult.dT_dtheta`` of that same solve (no extra work).
 """
 from __future__ import annotations
@@ -129,7 +129,7 @@ def make_lap_time_ocp(track="synthetic-3100", ds: float = 2.0, model: str | Aero
                       car=None, *, warm_start: bool = True, ipopt=None) -> Callable:
     """``theta -> T*`` (minimum lap time [s]) as a JAX function with the OCP's multiplier VJP.
 
-    ``track`` is a :class:`tracks.Track` or anything :func:`tracks.load_track`
+    ``track`` is a :class:`winglap.tracks.Track` or anything :func:`winglap.tracks.load_track`
     accepts.  The NLP is built once; each new design is one Ipopt solve
     (warm-started from the previous one unless ``warm_start=False``).  Works
     under ``jax.jit``, ``jax.grad`` and ``jax.vmap`` (one solve per batch member).

@@ -1,9 +1,9 @@
 """The shooting driver's target speed: a quasi-steady limit speed on the reference line, in JAX.
 
-This is the JAX counterpart of :mod:`ocp.qss` (which is NumPy with Python
+This is the JAX counterpart of :mod:`winglap.ocp.car.qss` (which is NumPy with Python
 loops and a bisection, so neither traceable nor differentiable).  It is the
 *driver's* model of the car, not the vehicle physics: the car that follows the
-target is :func:`ocp.vehicle.body_dynamics`.  Same assumptions as ``ocp.qss``
+target is :func:`winglap.ocp.car.vehicle.body_dynamics`.  Same assumptions as ``qss``
 (point mass, per-axle friction ellipses on static + aero loads, yaw-balance
 split of the lateral force, fixed brake balance), with two changes that make
 it differentiable in the design:
@@ -48,7 +48,7 @@ def _axle_speed_sq(car: CarParams, kabs, A, Bq, share, margin):
 
 
 def cornering_speed(car: CarParams, kappa, CLA, beta_f, margin=1.0):
-    """Cornering speed limit [m/s] on curvature ``kappa`` (ocp.qss.cornering_speed in closed form)."""
+    """Cornering speed limit [m/s] on curvature ``kappa`` (qss.cornering_speed in closed form)."""
     kabs = jnp.abs(kappa)
     W = car.mass * car.g
     q = 0.5 * car.rho * CLA

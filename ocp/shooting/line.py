@@ -58,7 +58,7 @@ def reference_line(track, reference="centre", *, grid_ds: float = 2.0, smooth_m:
                    grid_size: int | None = None) -> ReferenceLine:
     """Tabulate the driver's reference line.
 
-    ``reference``: ``"centre"``; a :class:`~ocp.results.LapResult` (its racing
+    ``reference``: ``"centre"``; a :class:`~winglap.ocp.solver.results.LapResult` (its racing
     line ``traces['n']``); or a pair ``(s, n)`` of arrays (lateral offset of the
     line along the track's s, periodic).  The racing line is smoothed with a
     Gaussian of ``smooth_m`` metres before its curvature is taken, after being

@@ -1,9 +1,9 @@
 """Open-loop replay of the OCP's optimal controls through the shooting model's equations.
 
 The consistency check of the shooting simulator: take a solved
-:class:`~ocp.results.LapResult`, interpolate its controls (steer, longitudinal
+:class:`~winglap.ocp.solver.results.LapResult`, interpolate its controls (steer, longitudinal
 command) linearly between the OCP's nodes, and integrate the same ODE the OCP
-collocates -- :func:`ocp.vehicle.body_dynamics` + :func:`ocp.vehicle.curvilinear_rates`,
+collocates -- :func:`winglap.ocp.car.vehicle.body_dynamics` + :func:`~winglap.ocp.car.vehicle.curvilinear_rates`,
 in the **arc-length domain** (dx/ds = xdot * dt/ds) -- with classical RK4 on a
 grid ``substeps`` times finer than the OCP's, in JAX, starting from the OCP's
 state at s = 0.  No feedback of any kind: the controls are a function of s

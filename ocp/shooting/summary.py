@@ -15,11 +15,11 @@ from winglap.ocp.shooting.simulator import ShootingLap
 def shoot_summary(track_spec, design=None, *, reference="centre", model: str | AeroModel = DEFAULT_LAP_MODEL,
                   car: CarParams | None = None, driver: Driver | None = None,
                   integrator: Integrator | None = None, **kw) -> dict:
-    """What ``winglap shoot --track T [--design D] [--json]`` prints (SPEC section 10).
+    """What ``winglap shoot --track T [--design D] [--json]`` prints.
 
-    ``track_spec``: a bundled name, a CSV path or a :class:`tracks.Track`;
+    ``track_spec``: a bundled name, a CSV path or a :class:`winglap.tracks.Track`;
     ``design``: ``None``/``"baseline"``, ``name=value`` overrides (str or list)
-    or a JSON file (:meth:`aero.design.DesignSpace.parse`), or a design vector;
+    or a JSON file (:meth:`winglap.aero.design.DesignSpace.parse`), or a design vector;
     ``reference``: ``"centre"``, ``"ocp"`` (solve the OCP at this design and follow
     its racing line), the path of a saved OCP result (``.npz``), a LapResult or ``(s, n)``.
     Returns ``{"lap_time_s", "dT_dtheta": {name: s per unit}, "compile_s", "run_s"}``
