@@ -1,12 +1,12 @@
-"""Robustness and speed of the cold lap solve (issue: OCP robustness). Prints measured numbers.
+"""Robustness and speed of the cold lap solve. Prints measured numbers.
 
 * a space-filling sample (scrambled Sobol, 32 designs) over the whole rear-wing
   design box, each solved cold on synthetic-3100: convergence count, median /
   max iterations, CPU and wall time per solve;
 * every circuit in ``../shared/tracks`` at ds = 3 m, cold: converged count,
   iterations, lap times, CPU time;
-* the cold solves of the issue's targets (synthetic-3100 at ds = 2 m,
-  Catalunya at ds = 2.5 m) and the warm re-solve after a small design change.
+* the cold solves with speed targets (synthetic-3100 at ds = 2 m, at most
+  5 s; Catalunya at ds = 2.5 m, at most 10 s) and the warm re-solve after a small design change.
 
 The machine is shared: CPU time (``time.process_time``) and iteration counts
 are the numbers to compare; wall times are printed beside them.  A raced cold
@@ -27,18 +27,16 @@ import argparse
 import json
 import resource
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from winglap.aero import REAR_WING
+from winglap.ocp.solver.lap import OK_STATUSES, IpoptSettings, LapOCP, SolveError
+from winglap.tracks import load_track
 
-from winglap.aero import REAR_WING  # noqa: E402
-from winglap.ocp.solver.lap import OK_STATUSES, IpoptSettings, LapOCP, SolveError  # noqa: E402
-from winglap.tracks import load_track  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 SHARED = ROOT.parent / "shared" / "tracks"
 

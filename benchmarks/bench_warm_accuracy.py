@@ -11,16 +11,11 @@ the warm-cold lap-time difference.
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from winglap.ocp.solver.lap import IpoptSettings, LapOCP  # noqa: E402
-from winglap.tracks import load_track  # noqa: E402
+from winglap.ocp.solver.lap import IpoptSettings, LapOCP
+from winglap.tracks import load_track
 
 CHANGES = [("chord", 0.001), ("chord", 0.002), ("chord", 0.003), ("chord", 0.005), ("flap1_deg", 0.5),
            ("gurney_mm", 1.0), ("span", 0.01), ("wing_AoA_deg", 0.3)]

@@ -16,7 +16,8 @@ baseline solution's factorisation, as a warm re-solve after a solve does.
 
 Then, on synthetic-3100 at ds 2, warm re-solves (the product's default) after steps in random
 directions of 0.5, 1 and 2 % of the design ranges (8 each), against the median one-process cold
-solve: how the ratio of #3's target spreads beyond the 1-3 mm chord changes of bench_ocp.
+solve: how the warm/cold ratio (target at most 15 %) spreads beyond the 1-3 mm chord changes of
+bench_ocp.
 
     python benchmarks/bench_warm_tangent.py [--tracks synthetic-3100,Spielberg,Monza,Catalunya] [--ds 2.5]
                                             [--random-only]
@@ -25,17 +26,13 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from winglap.ocp.solver.lap import IpoptSettings, LapOCP
+from winglap.tracks import load_track
 
-from winglap.ocp.solver.lap import IpoptSettings, LapOCP  # noqa: E402
-from winglap.tracks import load_track  # noqa: E402
-
-SHARED = ROOT.parent / "shared" / "tracks"
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "tracks"
 SMALL = [("chord", 0.001), ("chord", 0.002), ("chord", 0.003), ("chord", 0.005), ("chord", -0.002),
          ("flap1_deg", 0.5), ("gurney_mm", 1.0), ("span", 0.01), ("flap2_deg", 1.0)]
 LARGE = [("wing_AoA_deg", 0.3), ("wing_AoA_deg", -0.3), ("chord", 0.01), ("gurney_mm", 3.0)]
