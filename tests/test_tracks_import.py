@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from winglap.tracks import MAX_DKAPPA_DS, Track, TrackError, import_csv, load_track
+from winglap.tracks import MAX_DKAPPA_DS, Track, TrackError, TrackWarning, import_csv, load_track
 from winglap.tracks.csv_import import DEFAULT_SMOOTHING_M
+from winglap.tracks.track import FOLD_CLIP
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "tracks"
 SHARED_CSV = sorted(SHARED.glob("*.csv")) if SHARED.is_dir() else []
@@ -123,6 +124,40 @@ def test_circle_curvature_sign_and_value(tmp_path: Path, clockwise: bool):
     assert tr.length == pytest.approx(2 * math.pi * 100.0, rel=5e-3)
     assert np.allclose(tr.w_left, 5.0, atol=0.2) and np.allclose(tr.w_right, 5.0, atol=0.2)
     assert tr.closure_error_m < 0.01 and tr.closure_error_deg < 0.01
+
+
+@pytest.mark.parametrize("clockwise", [False, True])
+def test_half_width_beyond_the_centre_of_curvature_is_clipped(tmp_path: Path, clockwise: bool):
+    """A circle of radius 40 m whose inside half-width is 50 m would fold the curvilinear frame
+    (n kappa >= 1): the inside edge is clipped to FOLD_CLIP / |kappa| with one warning saying
+    where and by how much; the outside edge is kept."""
+    x, y = circle(radius=40.0, spacing=2.0, clockwise=clockwise)
+    wide, narrow = np.full(len(x), 50.0), np.full(len(x), 5.0)
+    w_right, w_left = (wide, narrow) if clockwise else (narrow, wide)
+    path = write_csv(tmp_path / "fold.csv", x, y, w_right=w_right, w_left=w_left)
+    with pytest.warns(TrackWarning) as record:
+        track = import_csv(path)
+    assert len(record) == 1
+    msg = str(record[0].message)
+    inside, outside = ("w_right", "w_left") if clockwise else ("w_left", "w_right")
+    for frag in ("'fold'", "centre of curvature", "s = ", "by up to", inside):
+        assert frag in msg, msg
+    w_in, w_out = getattr(track, inside), getattr(track, outside)
+    assert np.max(w_in * np.abs(track.kappa)) == pytest.approx(FOLD_CLIP, abs=1e-12)
+    assert np.all((w_out > 5.0) & (w_out < 5.5))  # as imported (the smoothing shrinks the circle a little)
+    assert track.meta["fold_clipped_nodes"] == track.n_points
+    assert track.meta["fold_clip_max_m"] == pytest.approx(50.0 - 0.9 * 40.0, abs=0.5)
+
+
+def test_track_folding_below_the_minimum_half_width_is_refused():
+    """Radius 1 m with 3 m half-widths: the clipped inside width 0.9 m is below 1 m."""
+    n, radius = 24, 1.0
+    s = np.arange(n) * (2 * math.pi * radius / n)
+    psi = s / radius
+    with pytest.raises(TrackError, match=r"folds over itself.*below the minimum") as err:
+        Track("tiny", s, np.full(n, 1 / radius), np.full(n, 3.0), np.full(n, 3.0),
+              radius * np.sin(psi), radius * (1 - np.cos(psi)), psi, 2 * math.pi * radius)
+    assert "s = " in str(err.value) and "w_left" in str(err.value)
 
 
 def test_round_trip_of_synthetic_circuit_keeps_edges(tmp_path: Path):

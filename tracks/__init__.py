@@ -9,6 +9,7 @@ from winglap._lazy import exports
 _EXPORTS = {
     "Track": ".track",
     "TrackError": ".track",
+    "TrackWarning": ".track",
     "load_track": ".load",
     "bundled_names": ".synthetic",
     "import_csv": ".csv_import",

@@ -21,16 +21,72 @@ there is exactly one curvature integration and one periodic interpolation):
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
 
-__all__ = ["Track", "TrackError", "integrate_curvature", "periodic_interp"]
+__all__ = ["Track", "TrackError", "TrackWarning", "integrate_curvature", "periodic_interp", "fold_safe_widths",
+           "FOLD_CLIP", "MIN_HALF_WIDTH_M"]
+
+# A half-width on the inside of a curve that reaches the centre of curvature (w |kappa| >= 1)
+# folds the curvilinear frame (1 - n kappa <= 0 inside the track); it is clipped to
+# FOLD_CLIP / |kappa|, and a track whose clipped half-width would fall below
+# MIN_HALF_WIDTH_M is refused.
+FOLD_CLIP = 0.9
+MIN_HALF_WIDTH_M = 1.0
 
 
 class TrackError(ValueError):
     """Invalid track definition or input; the message says what and where."""
+
+
+class TrackWarning(UserWarning):
+    """A track was accepted after a correction of its data; the message says where and by how much."""
+
+
+def fold_safe_widths(name: str, s: np.ndarray, kappa: np.ndarray, w_left: np.ndarray,
+                     w_right: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Half-widths [m] that stay inside the centre of curvature, and what was clipped.
+
+    The inside of a left turn (kappa > 0) is the left edge, of a right turn the right
+    edge.  Where the inside half-width w reaches the centre of curvature, w |kappa| >= 1,
+    it is clipped to :data:`FOLD_CLIP` / |kappa| and one :class:`TrackWarning` says where
+    (s [m]) and by how much; if a clipped half-width is below :data:`MIN_HALF_WIDTH_M`
+    the track is refused (:class:`TrackError`).  Returns ``(w_left, w_right, info)``,
+    ``info`` empty when nothing was clipped, else ``{"fold_clipped_nodes": count,
+    "fold_clip_max_m": largest reduction}``.
+    """
+    k = np.abs(kappa)
+    sides = {"w_left": (w_left, kappa > 0), "w_right": (w_right, kappa < 0)}
+    out, cut = {}, {}
+    for side, (w, inside) in sides.items():
+        folds = inside & (w * k >= 1.0)
+        w_new = np.where(folds, FOLD_CLIP / np.where(folds, k, 1.0), w)
+        out[side], cut[side] = w_new, np.where(folds, w - w_new, 0.0)
+        small = np.flatnonzero(folds & (w_new < MIN_HALF_WIDTH_M))
+        if small.size:
+            i = small[np.argmin(w_new[small])]
+            raise TrackError(
+                f"track {name!r}: at s = {s[i]:.1f} m the radius of curvature is {1.0 / k[i]:.3g} m, "
+                f"inside {side} = {w[i]:.3g} m: the track folds over itself there and its half-width "
+                f"would be clipped to {w_new[i]:.3g} m, below the minimum {MIN_HALF_WIDTH_M:g} m")
+    total = cut["w_left"] + cut["w_right"]
+    nodes = np.flatnonzero(total > 0)
+    if not nodes.size:
+        return w_left, w_right, {}
+    i = nodes[np.argmax(total[nodes])]
+    side = "w_left" if cut["w_left"][i] > 0 else "w_right"
+    w_old = sides[side][0][i]
+    warnings.warn(
+        f"track {name!r}: the inside half-width reaches the centre of curvature (n kappa >= 1) at "
+        f"{nodes.size} node(s) between s = {s[nodes[0]]:.1f} and {s[nodes[-1]]:.1f} m; clipped to "
+        f"{FOLD_CLIP:g}/|kappa| there, by up to {total[i]:.2f} m ({side} {w_old:.2f} -> "
+        f"{out[side][i]:.2f} m at s = {s[i]:.1f} m)",
+        TrackWarning, stacklevel=4)
+    return out["w_left"], out["w_right"], {"fold_clipped_nodes": int(nodes.size),
+                                           "fold_clip_max_m": float(total[i])}
 
 
 # Gauss-Legendre nodes/weights mapped to [0, 1].
@@ -134,6 +190,13 @@ class Track:
             bad = np.flatnonzero(getattr(self, key) <= 0)
             if bad.size:
                 raise TrackError(f"track {self.name!r}: {key} must be > 0, fails at s = {self.s[bad[0]]:.1f} m")
+        w_left, w_right, clipped = fold_safe_widths(self.name, self.s, self.kappa, self.w_left, self.w_right)
+        if clipped:
+            for key, arr in (("w_left", w_left), ("w_right", w_right)):
+                arr = np.array(arr, dtype=np.float64)
+                arr.flags.writeable = False
+                object.__setattr__(self, key, arr)
+            self.meta.update(clipped)
 
     # ------------------------------------------------------------------ grid
     @property
