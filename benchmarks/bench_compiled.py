@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from winglap.ocp.solver.compiled import build_library, compiled_ocp  # noqa: E402
-from winglap.ocp.export_c.codegen import nlp_cfunctions  # noqa: E402
+from winglap.ocp.export_c.functions import nlp_cfunctions  # noqa: E402
 from winglap.ocp.solver.lap import LapOCP  # noqa: E402
 from winglap.tracks import load_track  # noqa: E402
 

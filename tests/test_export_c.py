@@ -14,7 +14,9 @@ import pytest
 from winglap.aero import get_model
 from winglap.ocp.car import vehicle
 from winglap.ocp.solver.compiled import CompiledLapOCP, build_library, compiled_ocp, default_cache_dir, problem_facts, problem_key
-from winglap.ocp.export_c.codegen import CompilerError, aero_cfunctions, export_c
+from winglap.ocp.export_c.command import export_c
+from winglap.ocp.export_c.compiler import CompilerError
+from winglap.ocp.export_c.functions import aero_cfunctions
 from winglap.ocp.car.params import default_car
 from winglap.ocp.solver.lap import LapOCP
 from winglap.ocp.nlp.transcription import node_function

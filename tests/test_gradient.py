@@ -59,7 +59,7 @@ def test_node_ordered_kkt_solve_equals_superlu_on_the_matrix(coarse):
     args = (last.x, r.design, last.lam_g, last.lam_x)
     K = sens.kkt_matrix(*args)
     fast, ref = sens._kkt(*args), spla.splu(K)
-    assert type(fast).__name__ == "_Permuted" and type(fast._lu).__name__ == "_BandedFactor"
+    assert type(fast).__name__ == "PermutedFactor" and type(fast._lu).__name__ == "BandedFactor"
     # the banded LU declines a singular matrix (then SuperLU is used, which says so itself)
     Ko = sens._matrix(*args, ordered=True)
     Ko.data[:] = 0.0

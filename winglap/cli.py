@@ -196,7 +196,7 @@ def cmd_season(args) -> None:
 
 # -- export-c -------------------------------------------------------------
 def cmd_export_c(args) -> None:
-    from winglap.ocp.export_c.codegen import export_c, export_summary, export_text
+    from winglap.ocp.export_c.command import export_c, export_summary, export_text
 
     models = [m.strip() for m in args.models.split(",") if m.strip()]
     written = export_c(args.out, track=args.track, ds=args.ds, models=models, nlp_model=args.aero,

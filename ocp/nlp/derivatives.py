@@ -3,7 +3,7 @@
 CasADi's automatic NLP derivatives either expand the whole NLP to SX (a few
 seconds of symbolic work per thousand nodes) or colour the MX graph (many
 sweeps per evaluation).  The lap NLP has a simple structure -- every node's
-physics touches only that node's 7 variables -- so its derivatives are built
+physics touches only that node's variables (:mod:`.layout`) -- so its derivatives are built
 here from three tiny SX functions differentiated once and ``map``-ped over the
 grid:
 
@@ -11,13 +11,14 @@ grid:
 * constraint Jacobian: ``A_k = d fs_k / d z_k`` (scaled state derivative) and
   ``B_k = d path_k / d z_k``; defect k is ``z_{k+1}[:5] - z_k[:5] - h/2 (fs_k +
   fs_{k+1})``, so its rows are ``-E - h/2 A_k`` and ``E - h/2 A_{k+1}``;
-* Lagrangian Hessian: block-diagonal 7x7 per node, ``hess_z(sigma c_k + mu_k
+* Lagrangian Hessian: block-diagonal per node, ``hess_z(sigma c_k + mu_k
   . path_k - h/2 (lam_k + lam_{k-1}) . fs_k)``, plus the constant couplings of
   the control-rate regularisation.
 
 The values are gathered into CCS order with one permutation and cast to the
-sparsity pattern.  Used for fixed designs with symbolic aero; results agree
-with CasADi's own derivatives to round-off (tested).  With ``threads > 1`` the
+sparsity pattern.  Used for the fixed-design NLP and, with the dense design
+columns added, for the simultaneous one; results agree with CasADi's own
+derivatives to round-off (tested).  With ``threads > 1`` the
 maps run their nodes on that many threads (CasADi's thread map): every node's
 values come from the same instructions as in the serial map, so the outputs
 are the same to the bit (tested).

@@ -10,10 +10,11 @@ periodic by construction), the objective is the trapezoidal lap time
 wheel power) are imposed at every node; track edges, steering lock and the
 force caps are simple bounds.
 
-All decision variables are scaled to order one (:data:`X_SCALE`,
-:data:`U_SCALE`).  The node physics is one small ``casadi.Function`` mapped
-over the grid (``.map(N)``) rather than an unrolled Python loop, and the NLP
-is expanded to SX for fast evaluation.
+All decision variables are scaled to order one; which variable and which
+constraint row sits where is :mod:`.layout`.  The node physics is one small SX
+``casadi.Function`` mapped over the grid (``.map(N)``) rather than an unrolled
+Python loop; the NLP is an MX graph of that map and is not expanded to SX.  Ipopt
+evaluates it with the hand-assembled derivatives of :mod:`.derivatives`.
 
 The design ``theta`` enters as the NLP parameter ``p`` (the aero model is
 called on it inside the graph: symbolic expressions, or a ``casadi.Callback``
@@ -37,16 +38,9 @@ from winglap.ocp.nlp.layout import (CONTROL_VARS, N_CAR_AERO, N_CONTROLS, N_PATH
 
 
 #: Weights of the control-rate regularisation R = r_steer sum (d delta_s)^2 + r_Fx sum (d Fx_s)^2
-#: on the scaled control differences between nodes.  The steer term (1e-3, ~0.1 % of the
-#: objective) keeps the steering smooth.  The Fx term is small (1e-5).  A minimum-time lap
-#: drives the longitudinal force bang-bang (full power, full braking); without the term the
-#: nodes where it switches are degenerate (a constraint active with a vanishing multiplier),
-#: the KKT matrix at the optimum has near-null modes of Fx at single nodes (eigenvalues
-#: ~1e-7), and a warm-started re-solve after a ~1 % design change wandered for 17-27 Ipopt
-#: iterations.  With it: 3-7 (synthetic-3100, ds 2).  1e-6 already gave 4-5 iterations but left
-#: T*(theta) curved at the 1e-3 scale of the design (central differences of the lap time off
-#: the multiplier gradient by 8e-4 at a step of 1e-3 of the range; 8e-9 at 1e-5).  Its cost:
-#: +4.3 ms of lap time on synthetic-3100 (8e-5 relative, far below the discretisation error).
+#: on the scaled control differences between nodes.  The steer term keeps the steering smooth;
+#: the small Fx term keeps the nodes where the bang-bang longitudinal force switches from being
+#: degenerate, which warm re-solves need.  Why these values and what they cost: docs/solver.md.
 DEFAULT_REG = (1e-3, 1e-5)
 
 

@@ -13,19 +13,22 @@ and the (small) regularisation term ``dR*/dp = grad_x R . dx*/dp`` is the
 parametric sensitivity of the primal solution, obtained here by one adjoint
 solve with the primal-dual KKT matrix at Ipopt's final iterate (the system
 Ipopt factorises, as in sIPOPT).  Without this correction the
-gradient would be that of ``J``, off by about 0.2 % on ``synthetic-3100``.
+gradient would be that of ``J`` (off by about 0.2 % on synthetic-3100).
+
+The KKT matrix and its factorisation are in :mod:`.kkt`, the tangential predictor of warm
+starts, which reuses the factorisation, in :mod:`.tangent`.
 """
 from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sps
 import scipy.sparse.linalg as spla
-from scipy.linalg import lapack
 
 from winglap.ocp.nlp.derivatives import blocks_to_rows
 from winglap.ocp.nlp.layout import DELTA, FX, NODE_ROWS, NODE_VARS, design_offset, n_variables, node_order
+from winglap.ocp.sensitivity.kkt import BandedPeriodic, KKTPattern, PermutedFactor, bound_sigma
+from winglap.ocp.sensitivity.tangent import Tangent
 
 
 class _Eval:
@@ -62,182 +65,6 @@ class _Eval:
         return M
 
 
-class _KKTPattern:
-    """The sparsity of the KKT matrix ``[[H + Sigma_x, J'], [J, -Sigma_g^-1]]`` in a given order,
-    worked out once: each evaluation then only gathers the Hessian, Jacobian and diagonal values
-    into CSC order (no sparse-matrix algebra per solve).  ``Sigma_x`` is added onto the Hessian's
-    diagonal entries, so no position is listed twice."""
-
-    def __init__(self, spH: ca.Sparsity, spJ: ca.Sparsity, order: np.ndarray | None = None):
-        nx, ng = spH.size1(), spJ.size1()
-        n = nx + ng
-        hr, hc = (np.asarray(v, np.int64) for v in spH.get_triplet())
-        jr, jc = (np.asarray(v, np.int64) for v in spJ.get_triplet())
-        self.off = hr != hc  # strictly upper Hessian entries, mirrored below the diagonal
-        self.hdiag = np.full(nx, -1, np.int64)  # the Hessian nonzero on each variable's diagonal
-        self.hdiag[hr[~self.off]] = np.nonzero(~self.off)[0]
-        self.has_diag = self.hdiag >= 0
-        self.missing = np.nonzero(~self.has_diag)[0]  # variables without one: listed on their own
-        dg = nx + np.arange(ng, dtype=np.int64)
-        rows = np.concatenate([hr, hc[self.off], nx + jr, jc, self.missing, dg])
-        cols = np.concatenate([hc, hr[self.off], jc, nx + jr, self.missing, dg])
-        if order is not None:  # position of every original row/column in the new order
-            pos = np.empty(n, np.int64)
-            pos[order] = np.arange(n)
-            rows, cols = pos[rows], pos[cols]
-        m = rows.size
-        M = sps.coo_matrix((np.arange(1, m + 1, dtype=float), (rows, cols)), shape=(n, n)).tocsc()
-        if M.nnz != m:
-            raise AssertionError("the KKT pattern lists a position twice")
-        self.gather = M.data.astype(np.int64) - 1  # CSC position -> listed entry
-        self.indices, self.indptr, self.shape = M.indices, M.indptr, (n, n)
-
-    def matrix(self, H_nz, J_nz, sig_x, diag_g) -> sps.csc_matrix:
-        """``sig_x``: Sigma_x, ``diag_g``: -Sigma_g^-1, both in the original order."""
-        Hd = H_nz.copy()
-        Hd[self.hdiag[self.has_diag]] += sig_x[self.has_diag]
-        vals = np.concatenate([Hd, H_nz[self.off], J_nz, J_nz, sig_x[self.missing], diag_g])
-        return sps.csc_matrix((vals[self.gather], self.indices, self.indptr), shape=self.shape)
-
-
-def _bound_sigma(tr, x: np.ndarray, lam_x: np.ndarray) -> np.ndarray:
-    """``Sigma_x = |lam_x| / distance to the bound`` (the bound the multiplier's sign names)."""
-    dist_x = np.where(lam_x < 0, x - tr.lbx, tr.ubx - x)
-    return np.abs(lam_x) / np.maximum(dist_x, 1e-300)
-
-
-class _BandedPeriodic:
-    """LU of the node-ordered KKT matrix as a band plus the periodic lap's wrap-around.
-
-    In node order the matrix is banded (15 sub- and super-diagonals at 15 rows per node) but
-    for the few entries that couple the last node to the first (the last interval's defect
-    and control-rate terms: 74 entries in 14 rows and columns).  So ``K = A + E C E'`` with
-    ``A`` the band, factorised by LAPACK's banded LU with partial pivoting (``gbtrf``), and
-    ``E`` the unit columns of those rows; the Woodbury identity adds the corner with one
-    m x m system (``Z = A^-1 E`` is m banded solves).  At 1550 nodes: 30 ms (the band 9 ms,
-    ``Z`` 16 ms, the check below 2 ms) against SuperLU's 44 ms in the same order.
-    :meth:`factor` returns None where ``gbtrf`` finds an exactly singular pivot or the first
-    solve's residual is not small: then the caller uses SuperLU.
-    """
-
-    def __init__(self, indices: np.ndarray, indptr: np.ndarray, n: int):
-        cols = np.repeat(np.arange(n), np.diff(indptr))
-        rows = indices.astype(np.int64)
-        off = cols - rows
-        self.corner = np.abs(off) > n // 2
-        band = ~self.corner
-        self.kl, self.ku = int(max(-off[band].min(), 0)), int(max(off[band].max(), 0))
-        self.ldab = 2 * self.kl + self.ku + 1
-        self.n = n
-        rb, cb = rows[band], cols[band]
-        self.pos = (self.kl + self.ku + rb - cb) + cb * self.ldab  # in the Fortran-ordered band array
-        rc, cc = rows[self.corner], cols[self.corner]
-        self.R = np.unique(np.concatenate([rc, cc]))
-        self.ri, self.ci = np.searchsorted(self.R, rc), np.searchsorted(self.R, cc)
-        self.E = np.zeros((n, self.R.size))
-        self.E[self.R, np.arange(self.R.size)] = 1.0
-        self._check_b = np.random.default_rng(0).standard_normal(n)  # the right-hand side of factor's check
-
-    def factor(self, K: sps.csc_matrix, rtol: float = 1e-10):
-        ab = np.zeros(self.ldab * self.n)
-        ab[self.pos] = K.data[~self.corner]
-        ab = ab.reshape((self.ldab, self.n), order="F")
-        lub, piv, info = lapack.dgbtrf(ab, self.kl, self.ku, overwrite_ab=True)
-        if info != 0:
-            return None
-        C = np.zeros((self.R.size, self.R.size))
-        C[self.ri, self.ci] = K.data[self.corner]
-        Z, info = lapack.dgbtrs(lub, self.kl, self.ku, self.E, piv)
-        if info != 0:
-            return None
-        S = np.eye(self.R.size) + C @ Z[self.R]
-        try:
-            S_lu = sla.lu_factor(S, check_finite=True)
-        except (ValueError, sla.LinAlgError):
-            return None
-        f = _BandedFactor(self, lub, piv, C, Z, S_lu)
-        # a check on one right-hand side: the band's pivoting is partial, the corner's correction
-        # an m x m solve; a factorisation that does not reproduce K here is not used
-        b = self._check_b
-        y = f.solve(b)
-        if not np.all(np.isfinite(y)) or np.abs(K @ y - b).max() > rtol * np.abs(b).max() * max(1.0, np.abs(y).max()):
-            return None
-        return f
-
-
-class _BandedFactor:
-    def __init__(self, shape: _BandedPeriodic, lub, piv, C, Z, S_lu):
-        self._s, self._lub, self._piv, self._C, self._Z, self._S = shape, lub, piv, C, Z, S_lu
-
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        s = self._s
-        y, info = lapack.dgbtrs(self._lub, s.kl, s.ku, np.asarray(b, float), self._piv)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"banded KKT solve: LAPACK dgbtrs info {info}")
-        return y - self._Z @ sla.lu_solve(self._S, self._C @ y[s.R])
-
-
-class _Permuted:
-    """``solve`` of K through the LU of ``K[order][:, order]``."""
-
-    def __init__(self, lu, order: np.ndarray):
-        self._lu, self._order = lu, order
-
-    def solve(self, b: np.ndarray) -> np.ndarray:
-        b = np.asarray(b, float)
-        y = np.empty_like(b)
-        y[self._order] = self._lu.solve(b[self._order])
-        return y
-
-
-class Tangent:
-    """The first-order change of a solution with the NLP parameter (sIPOPT's predictor).
-
-    At a solution ``(x, lam_g, lam_x)`` of the barrier problem the primal-dual point moves
-    with the parameter as ``K [dx; dlam_g] = -B dp`` (the KKT matrix ``K`` and ``B = [L_xp;
-    g_p]`` of :meth:`RegularisationSensitivity.analyse`), and the bound multipliers, which
-    ``K`` has eliminated into ``Sigma_x``, as ``dlam_x = Sigma_x dx`` (for a lower bound
-    ``lam_x = -z`` with ``z (x - lb) = mu``; for an upper one ``lam_x = z`` with ``z (ub - x)
-    = mu``).  The gradient factorises ``K`` anyway, so a prediction costs one solve with
-    it (2-4 ms on synthetic-3100 at ds 2).
-
-    The linear model does not know where the active set changes: a variable it moves past
-    a bound is put on the bound (Ipopt pushes it inside) and a bound or inequality
-    multiplier it moves through zero keeps its sign at a thousandth of its size (the
-    constraint is leaving the active set).  :meth:`predict` counts those sign changes:
-    the larger the count, the further the new solution is from the linear model.
-    """
-
-    def __init__(self, tr, lu, B: np.ndarray, x, p, lam_x, lam_g):
-        self.tr, self.lu, self.B = tr, lu, B
-        # copies: the tangent is found again by value (:meth:`matches`)
-        self.x, self.p, self.lam_x, self.lam_g = (np.array(a, float) for a in (x, p, lam_x, lam_g))
-        self._sig_x = np.where(tr.lbx == tr.ubx, 0.0, _bound_sigma(tr, self.x, self.lam_x))
-        self._ineq = tr.lbg != tr.ubg
-
-    def matches(self, x, p, lam_x, lam_g) -> bool:
-        """Whether this is the tangent at that point (by value)."""
-        return all(np.array_equal(a, b) for a, b in ((self.x, x), (self.p, np.asarray(p, float)),
-                                                      (self.lam_x, lam_x), (self.lam_g, lam_g)))
-
-    def predict(self, p) -> tuple[np.ndarray, np.ndarray, np.ndarray, int] | None:
-        """``(x, lam_x, lam_g, sign changes)`` predicted at parameter ``p``; None if the linear
-        solve is not finite (a singular KKT matrix)."""
-        tr, nx = self.tr, self.x.size
-        dz = -self.lu.solve(self.B @ (np.asarray(p, float) - self.p))
-        if not np.all(np.isfinite(dz)):
-            return None
-        dx, dl = dz[:nx], dz[nx:]
-        x = np.clip(self.x + dx, tr.lbx, tr.ubx)
-        lam_x = self.lam_x + self._sig_x * dx
-        flip_x = np.sign(lam_x) != np.sign(self.lam_x)
-        lam_x = np.where(flip_x, 1e-3 * self.lam_x, lam_x)
-        lam_g = self.lam_g + dl
-        flip_g = self._ineq & (np.sign(lam_g) != np.sign(self.lam_g))
-        lam_g = np.where(flip_g, 1e-3 * self.lam_g, lam_g)
-        return x, lam_x, lam_g, int(flip_x.sum() + flip_g.sum())
-
-
 class RegularisationSensitivity:
     """Builds (once per NLP) the pieces of the adjoint solve for ``dR*/dp``."""
 
@@ -249,7 +76,7 @@ class RegularisationSensitivity:
         self._dp = _Eval(derivs["_dp"])
         self._order = self._node_order()
         self._patterns: dict = {}
-        self._banded: _BandedPeriodic | None = None
+        self._banded: BandedPeriodic | None = None
         # the Tangent of the last solution analysed (its factorised KKT matrix): one at a time
         self.tangent: Tangent | None = None
 
@@ -272,9 +99,8 @@ class RegularisationSensitivity:
 
     def _node_order(self) -> np.ndarray | None:
         """Node by node (a node's variables, then its defect and path rows): a banded matrix
-        with the periodic corner (:class:`_BandedPeriodic`; SuperLU, its fallback, also factorises
-        it faster in this order than after its own column ordering: 42 against 58 ms at 1550
-        nodes).  None for the simultaneous NLP, whose design columns are dense: SuperLU's own
+        with the periodic corner (:class:`BandedPeriodic`; SuperLU, its fallback, also factorises
+        it faster in this order than after its own column ordering).  None for the simultaneous NLP, whose design columns are dense: SuperLU's own
         ordering there."""
         N = self.tr.N
         if self._hess.f.sparsity_out(0).size1() != n_variables(N):
@@ -286,11 +112,11 @@ class RegularisationSensitivity:
         order = self._order if ordered else None
         key = order is not None
         if key not in self._patterns:
-            self._patterns[key] = _KKTPattern(self._hess.f.sparsity_out(0), self._jac.f.sparsity_out(1), order)
+            self._patterns[key] = KKTPattern(self._hess.f.sparsity_out(0), self._jac.f.sparsity_out(1), order)
         (H,) = self._hess(x, p, 1.0, lam_g)
         g, J = self._jac(x, p)
         tiny = 1e-300
-        sig_x = _bound_sigma(tr, x, lam_x)
+        sig_x = bound_sigma(tr, x, lam_x)
         eq = tr.lbg == tr.ubg
         dist_g = np.where(lam_g < 0, g - tr.lbg, tr.ubg - g)
         inv_sig_g = np.where(eq, 0.0, np.maximum(dist_g, 0.0) / np.maximum(np.abs(lam_g), tiny))
@@ -308,17 +134,17 @@ class RegularisationSensitivity:
 
     def _kkt(self, x, p, lam_g, lam_x):
         """The factorised :meth:`kkt_matrix` (an object with ``solve``): node by node where it can,
-        by the banded LU with the periodic corner (:class:`_BandedPeriodic`), or SuperLU in node
+        by the banded LU with the periodic corner (:class:`BandedPeriodic`), or SuperLU in node
         order where that one declines."""
         if self._order is None:
             return spla.splu(self.kkt_matrix(x, p, lam_g, lam_x))
         K = self._matrix(x, p, lam_g, lam_x, ordered=True)
         if self._banded is None:
-            self._banded = _BandedPeriodic(K.indices, K.indptr, K.shape[0])
+            self._banded = BandedPeriodic(K.indices, K.indptr, K.shape[0])
         f = self._banded.factor(K)
         if f is None:
             f = spla.splu(K, permc_spec="NATURAL")
-        return _Permuted(f, self._order)
+        return PermutedFactor(f, self._order)
 
     def gradient(self, x, p, lam_g, lam_x, correction: bool = True):
         """``(lam_p, dR*/dp)`` at a solution, from one evaluation of the parameter derivatives.
@@ -326,8 +152,8 @@ class RegularisationSensitivity:
         ``lam_p = -(df/dp + g_p' lam_g)`` is the multiplier of p as CasADi's ``nlpsol`` returns it
         (``dJ*/dp = -lam_p``); the lap NLP's objective does not depend on p (:class:`LapOCP`
         checks before it leaves ``lam_p`` to this method), so it is ``-g_p' lam_g``: one product
-        with the ``g_p`` that the regularisation's share needs anyway (~10 ms to evaluate at ds 2
-        on synthetic-3100, against 16 ms for nlpsol's reverse sweep of the whole NLP on top).
+        with the ``g_p`` that the regularisation's share needs anyway, instead of nlpsol's reverse
+        sweep of the whole NLP.
         ``dR*/dp`` is the regularisation's share (:meth:`analyse`); zeros without ``correction``.
         """
         Lxp, gp = self.mixed_derivatives(x, p, lam_g)

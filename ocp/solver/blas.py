@@ -7,18 +7,14 @@ for a while after every call.
 
 * Speed: on the lap's small fronts and products a second BLAS thread gains
   nothing, and its spinning takes the core that the threaded node evaluations
-  (:func:`ocp.race.eval_threads`) or a raced cold guess need.  Measured on
-  synthetic-3100 at ds 2 (2 cores, alternating runs): a warm re-solve after a
-  1 / 2 / 3 mm chord change 0.36 / 0.49 / 0.62 s with one BLAS thread against
-  0.40 / 0.52-0.56 / 0.66-0.72 s with two; a raced cold solve 3.16-3.21 s
-  against 3.23-3.40 s; a cold solve in one process 2.75-2.80 s against
-  2.78-2.83 s.
+  (:func:`~winglap.ocp.solver.race.eval_threads`) or a raced cold guess need
+  (measurements in docs/solver.md).
 * Reproducibility: a threaded BLAS splits long dot products differently, so
   results would differ in the last bits between processes with different BLAS
   thread counts (the season's serial and distributed back ends agree bit for
   bit because every evaluation runs single-threaded).
 
-:meth:`ocp.solve.LapOCP.solve` and every season evaluation therefore run under
+:meth:`winglap.ocp.solver.lap.LapOCP.solve` and every season evaluation therefore run under
 ``blas_threads(1)``, which restores the previous counts afterwards: the rest of
 the user's process keeps its BLAS threads.
 """

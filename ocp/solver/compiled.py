@@ -1,15 +1,16 @@
 """The compiled lap solve: the NLP's functions as a cached shared library, loaded into Ipopt.
 
-:func:`compiled_ocp` returns a :class:`CompiledLapOCP`, a :class:`~ocp.solve.LapOCP` whose Ipopt
-instance evaluates C instead of CasADi's virtual machine.  The C is what :mod:`ocp.export_c`
-writes for the NLP (``winglap_lap_cs.c``): the oracle ``(x, p) -> (f, g)`` with its reverse
-derivative, and the hand-assembled ``grad_f``, ``jac_g``, ``hess_lag`` and ``_dp`` of
-:mod:`ocp.derivatives`.  It is compiled with ``$CC -O2 -shared -fPIC`` (default ``gcc``),
+:func:`compiled_ocp` returns a :class:`CompiledLapOCP`, a
+:class:`~winglap.ocp.solver.lap.LapOCP` whose Ipopt instances evaluate C instead of CasADi's
+virtual machine (through the OCP's ``make_evaluators`` hook).  The C is what
+:mod:`winglap.ocp.export_c` writes for the NLP (``winglap_lap_cs.c``): the oracle ``(x, p) ->
+(f, g)`` with its reverse derivative, and the hand-assembled ``grad_f``, ``jac_g``, ``hess_lag``
+and ``_dp`` of :mod:`winglap.ocp.nlp.derivatives`.  It is compiled with ``$CC -O2 -shared -fPIC`` (default ``gcc``),
 loaded with ``casadi.external`` and passed to ``nlpsol`` -- the oracle as the NLP, the
 derivatives as the ``grad_f``/``jac_g``/``hess_lag`` options -- so Ipopt performs the very same
 floating-point operations as the uncompiled solve (same iterates, same iteration count).
 
-``lam_p`` (the multiplier gradient) and the regularisation correction of :mod:`ocp.sensitivity`
+``lam_p`` (the multiplier gradient) and the regularisation correction of :mod:`winglap.ocp.sensitivity`
 call the compiled ``hess_lag``, ``jac_g`` and ``_dp`` (the oracle's reverse derivative, which the
 library provides as ``adj1_winglap_lap_fg``, is what nlpsol would use for ``lam_p`` if the OCP
 left it to nlpsol).  So ``LapResult.dT_dtheta`` comes out of the same code path as for
@@ -23,7 +24,7 @@ versions and a digest of the Python sources that define the NLP.  A cached libra
 without calling the compiler (the compiler's identity is recorded, not keyed).  Directories
 are written under a temporary name and renamed into place, so concurrent builds are safe.
 
-A missing or failing compiler raises :class:`~ocp.export_c.CompilerError`; with
+A missing or failing compiler raises :class:`~winglap.ocp.export_c.compiler.CompilerError`; with
 ``fallback=True`` the OCP instead says so on stderr and keeps the uncompiled (CasADi VM) solver.
 """
 from __future__ import annotations
@@ -44,8 +45,9 @@ import numpy as np
 from winglap.aero import DEFAULT_LAP_MODEL, AeroModel
 from winglap.aero.registry import get_model
 
-from winglap.ocp.export_c import codegen as export_c
-from winglap.ocp.export_c.codegen import PREFIX, CompilerError, compile_shared, compiler_command
+from winglap.ocp.export_c.compiler import CompilerError, compile_shared, compiler_command
+from winglap.ocp.export_c.functions import nlp_sources
+from winglap.ocp.export_c.ports import GENERATOR_VERSION, PREFIX
 from winglap.ocp.car.params import CarParams
 from winglap.ocp.solver.evaluators import Evaluators
 from winglap.ocp.solver.lap import LapOCP
@@ -57,11 +59,10 @@ ORACLE = f"{PREFIX}_lap_fg"
 NLPSOL_KEYS = ("grad_f", "jac_g", "hess_lag")
 
 _ROOT = Path(__file__).resolve().parents[2]
-# the Python that defines the generated C: any edit invalidates the cache even without a version bump
-SOURCES = ("winglap.ocp.nlp.layout", "winglap.ocp.nlp.transcription", "winglap.ocp.nlp.derivatives",
-           "winglap.ocp.car.vehicle", "winglap.ocp.car.params", "winglap.ocp.export_c.codegen",
-           "winglap.ocp.solver.compiled", "winglap.aero.base", "winglap.aero.surrogate",
-           "winglap.aero.composition", "winglap.aero.design", "winglap.aero.xp")
+# the Python that defines the generated C (a package: all its modules): any edit invalidates the
+# cache even without a version bump
+SOURCES = ("winglap.ocp.nlp", "winglap.ocp.car", "winglap.ocp.export_c", "winglap.ocp.solver.compiled",
+           "winglap.aero")
 
 
 def default_cache_dir() -> Path:
@@ -84,15 +85,30 @@ def winglap_version() -> str:
             return "unknown"
 
 
-def _sources_digest() -> str:
+def _source_files(name: str) -> list[tuple[str, Path]]:
+    """``(name, path)`` of the Python files of module or package ``name`` (a package: all its
+    modules, sorted, named by their path in the package)."""
     import importlib.util
 
+    spec = importlib.util.find_spec(name)
+    if spec is None:
+        return []
+    if spec.submodule_search_locations:
+        return sorted((p.relative_to(d).as_posix(), p) for d in spec.submodule_search_locations
+                      for p in Path(d).rglob("*.py"))
+    return [(Path(spec.origin).name, Path(spec.origin))] if spec.origin else []
+
+
+def _sources_digest() -> str:
     h = hashlib.sha256()
     for name in SOURCES:
-        spec = importlib.util.find_spec(name)
-        p = Path(spec.origin) if spec is not None and spec.origin else None
         h.update(name.encode())
-        h.update(p.read_bytes() if p is not None and p.exists() else b"<missing>")
+        files = _source_files(name)
+        if not files:
+            h.update(b"<missing>")
+        for rel, p in files:
+            h.update(rel.encode())
+            h.update(p.read_bytes())
     return h.hexdigest()
 
 
@@ -123,7 +139,7 @@ def problem_facts(ocp: LapOCP) -> dict:
         "reg": [float(r) for r in tr.reg],
         "winglap_version": winglap_version(),
         "casadi_version": ca.__version__,
-        "generator_version": export_c.GENERATOR_VERSION,
+        "generator_version": GENERATOR_VERSION,
         "sources_sha256": _sources_digest(),
     }
 
@@ -185,7 +201,7 @@ def build_library(ocp: LapOCP, cache_dir: str | Path | None = None, *, force: bo
     tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root))
     try:
         derivs = ocp.evaluators.casadi_derivatives if derivatives is None else derivatives
-        gen = export_c.nlp_sources(ocp.tr, derivs, tmp, space=ocp.space,
+        gen = nlp_sources(ocp.tr, derivs, tmp, space=ocp.space,
                                    title=f" of {ocp.track.name} (ds {ocp.ds:g} m), aero {ocp.model.name}")
         compile_s = compile_shared([gen["c"]], tmp / LIB_NAME)
         info = LibraryInfo(final / LIB_NAME, key, False, gen["generate_s"], compile_s, gen["c_bytes"],

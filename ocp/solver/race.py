@@ -2,9 +2,9 @@
 
 Ipopt's path from a cold start of the lap NLP is erratic in the first guess:
 the friction margin of the quasi-steady speed profile decides whether a track
-converges in 30 iterations or in 300 (Catalunya at ds 2.5: 140 iterations from
-the margin 0.9, 32 from 0.75; Austin at ds 3: 63 and 111).  :meth:`LapOCP._cold`
-therefore tries a sequence of guesses, each with a budget.  On a machine with
+converges in 30 iterations or in 300 (examples in docs/solver.md).  A cold solve
+of :class:`~winglap.ocp.solver.lap.LapOCP` therefore tries a sequence of
+guesses, each with a budget.  On a machine with
 a free core the first two guesses of that sequence are not tried one after the
 other but at the same time: the first in this process, the second in a forked
 worker process (CasADi holds the GIL, so a thread would not run in parallel).
@@ -55,8 +55,7 @@ def eval_threads(setting: int | None) -> int:
     """Threads that evaluate the NLP's node functions in the solves that do not race (the warm
     re-solves, the sequential cold attempts, the gradient): ``setting``, or by default the usable
     cores, at most 4.  Raced solves evaluate in one thread each: the two racers already fill two
-    cores, and measured on this 2-core machine two threads each make a raced cold solve 20-30 %
-    slower."""
+    cores, and more threads each make a raced cold solve slower (docs/solver.md)."""
     if setting is not None:
         if int(setting) < 1:
             raise ValueError(f"IpoptSettings.threads must be 1 or more, got {setting!r}")

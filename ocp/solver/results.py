@@ -33,7 +33,7 @@ class LapResult:
     # cold starts: one entry per Ipopt start (friction margin of the guess, status, iterations)
     attempts: list = field(default_factory=list)
     # warm starts: from where and with which barrier ("primal-dual": the previous point as it is;
-    # "tangent, ...": the tangential predictor, see ocp.sensitivity.Tangent); "" for cold starts
+    # "tangent, ...": the tangential predictor, see winglap.ocp.sensitivity.Tangent); "" for cold starts
     warm_mode: str = ""
 
     @property
@@ -47,7 +47,7 @@ class LapResult:
         return {n: float(v) for n, v in zip(self.design_names, self.design)}
 
     def summary(self) -> dict:
-        """The JSON object of ``winglap solve --json`` (SPEC section 10)."""
+        """The JSON object of ``winglap solve --json``."""
         return {
             "lap_time_s": self.lap_time,
             "status": self.status,
