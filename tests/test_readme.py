@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import shlex
 import re
 from pathlib import Path
 
@@ -28,3 +29,24 @@ def test_readme_python_example_runs():
     lap = re.match(r"lap time (\d+\.\d+) s$", lines[0])
     assert lap is not None and 30.0 < float(lap.group(1)) < 80.0
     assert len(lines) == 1 + 15  # one line per design variable
+
+
+def readme_commands(text: str) -> list[list[str]]:
+    """The ``winglap ...`` command lines the README shows (inline code and indented blocks), as argv."""
+    lines = re.findall(r"`winglap ([^`<]+)`", text) + re.findall(r"&& winglap (.+)$", text, flags=re.M)
+    return [shlex.split(line) for line in dict.fromkeys(lines)]
+
+
+def test_readme_commands_parse():
+    """Every command line of the README is accepted by the real parser (parsed, not run)."""
+    from winglap.cli import build_parser
+
+    commands = readme_commands(README.read_text())
+    verbs = {argv[0] for argv in commands}
+    assert {"aero", "track", "solve", "wedge", "season", "shoot", "export-c"} <= verbs
+    parser = build_parser()
+    for argv in commands:
+        if len(argv) == 1:  # a verb named alone in the text
+            continue
+        args = parser.parse_args(argv)
+        assert callable(args.func), argv
