@@ -240,6 +240,33 @@ def test_bad_duplicate_point(tmp_path: Path):
     raises(write_lines(tmp_path, rows), "duplicate point", "lines 32 and 33")
 
 
+def test_utf8_byte_order_mark_is_accepted(tmp_path: Path):
+    rows = lines_of_circle()
+    plain = write_lines(tmp_path, rows)
+    bom = tmp_path / "bom.csv"
+    bom.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    a, b = import_csv(plain), import_csv(bom)
+    assert b.length == a.length and np.array_equal(b.kappa, a.kappa)
+    no_header = tmp_path / "bom_no_header.csv"  # the mark before the first number
+    no_header.write_bytes(b"\xef\xbb\xbf" + "\n".join(rows).encode() + b"\n")
+    assert np.array_equal(import_csv(no_header).kappa, a.kappa)
+
+
+def test_closed_line_with_uneven_spacing_is_not_called_open(tmp_path: Path):
+    """Points every 1 m on one half of a 100-m circle, every 12 m on the other half (which holds
+    the closure): the 12-m last-to-first gap is the local spacing, not an open line."""
+    radius = 100.0
+    dense = np.arange(0.0, math.pi, 1.0 / radius)
+    sparse = np.arange(math.pi, 2 * math.pi - 6.0 / radius, 12.0 / radius)
+    t = np.concatenate((dense, sparse))
+    x, y = radius * np.cos(t), radius * np.sin(t)
+    gap = math.hypot(x[-1] - x[0], y[-1] - y[0])
+    assert gap > 10.0 and gap > 5 * np.median(np.hypot(np.diff(x), np.diff(y)))
+    track = import_csv(write_csv(tmp_path / "uneven.csv", x, y))
+    assert track.length == pytest.approx(2 * math.pi * radius, rel=5e-3)
+    assert track.turning_number == 1
+
+
 def test_bad_open_line(tmp_path: Path):
     rows = lines_of_circle()
     raises(write_lines(tmp_path, rows[: 3 * len(rows) // 4]), "open line", "median spacing")

@@ -9,7 +9,9 @@ Validation (each failure raises :class:`TrackError` naming file and line or
 s-position): malformed lines (column count, non-numeric), NaN/inf, widths
 <= 0, fewer than ``MIN_POINTS`` points, consecutive coincident points
 (< ``DUPLICATE_TOL_M`` apart), an open line (first-last gap more than
-``OPEN_GAP_FACTOR`` times the median spacing) and a self-intersecting line.
+``OPEN_GAP_FACTOR`` times the point spacing there: the larger of the median
+spacing and the spacing next to the closure) and a self-intersecting line.
+A UTF-8 byte-order mark at the start of the file is accepted.
 A crossing is accepted only as a grade-separated crossover (bridge, e.g.
 Suzuka's figure-eight): at least ``CROSSOVER_MIN_ANGLE_DEG`` between the two
 passes and at least ``CROSSOVER_MIN_LOOP_M`` of track on either side of it;
@@ -65,7 +67,8 @@ DEFAULT_SMOOTHING_M = 5.0  # Gaussian standard deviation along the line [m]
 MAX_DKAPPA_DS = 0.02  # no-spike criterion [1/m^2]
 MIN_POINTS = 10
 DUPLICATE_TOL_M = 1e-3  # consecutive points closer than this are duplicates [m]
-OPEN_GAP_FACTOR = 5.0  # first-last gap above this many median spacings = open line
+OPEN_GAP_FACTOR = 5.0  # first-last gap above this many point spacings = open line
+CLOSURE_NEIGHBOURS = 3  # spacings on each side of the closure that set the local spacing
 CROSSOVER_MIN_ANGLE_DEG = 20.0
 CROSSOVER_MIN_LOOP_M = 200.0
 _FINE_STEP_M = 0.5  # filtering grid [m]
@@ -75,7 +78,7 @@ def read_centreline(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     """Parse a centre-line CSV. Returns data (n, 4) in file column order and the line number of each row."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a UTF-8 byte-order mark is dropped
     except FileNotFoundError:
         raise TrackError(f"{path}: CSV file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
@@ -141,6 +144,14 @@ def find_crossings(x: np.ndarray, y: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(i[hit][order], j[hit][order])]
 
 
+def _closure_spacing(step: np.ndarray) -> float:
+    """Point spacing [m] the last-to-first gap is judged against: the larger of the median
+    spacing and the largest of the ``CLOSURE_NEIGHBOURS`` spacings on either side of the
+    closure (so a line sampled sparsely near its start and end is not called open)."""
+    near = np.concatenate((step[:CLOSURE_NEIGHBOURS], step[-CLOSURE_NEIGHBOURS:]))
+    return max(float(np.median(step)), float(near.max()))
+
+
 def _check_polyline(path: Path, data: np.ndarray, lines: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
     """Validate the point sequence; returns (data, lines) without a repeated closing point, and info."""
     info: dict = {"closing_point_dropped": False}
@@ -157,13 +168,14 @@ def _check_polyline(path: Path, data: np.ndarray, lines: np.ndarray) -> tuple[np
             f"{path}:{lines[k + 1]}: duplicate point: lines {lines[k]} and {lines[k + 1]} are "
             f"{step[k]:.2g} m apart (consecutive points must differ by >= {DUPLICATE_TOL_M} m)"
         )
-    median = float(np.median(step))
+    spacing = _closure_spacing(step)
     gap = float(np.hypot(*(data[-1, :2] - data[0, :2])))
-    if gap > OPEN_GAP_FACTOR * median:
+    if gap > OPEN_GAP_FACTOR * spacing:
         raise TrackError(
             f"{path}: open line: the last point (line {lines[-1]}) is {gap:.1f} m from the first "
-            f"(line {lines[0]}), {gap / median:.1f} x the median spacing of {median:.2f} m "
-            f"(limit {OPEN_GAP_FACTOR:g} x); list a closed loop (the last point need not repeat the first)"
+            f"(line {lines[0]}), {gap / spacing:.1f} x the point spacing there ({spacing:.2f} m, the larger "
+            f"of the median spacing and the spacing next to the closure; limit {OPEN_GAP_FACTOR:g} x); "
+            f"list a closed loop (the last point need not repeat the first)"
         )
     u = np.concatenate(([0.0], np.cumsum(np.append(step, gap))))
     crossovers = []
