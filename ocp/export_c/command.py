@@ -32,6 +32,7 @@ from winglap.ocp.export_c.files import LAP_RULES, MAKEFILE, write_aero_api, writ
 from winglap.ocp.export_c.functions import aero_cfunctions, codegen, nlp_sources, node_cfunctions
 from winglap.ocp.export_c.ctext import write_file
 from winglap.ocp.export_c.ports import CS_API_DOC, PREFIX, theta_table
+from winglap.ocp.nlp.transcription import grid_nodes
 
 
 def export_c(out_dir: str | Path, track="synthetic-3100", ds: float = 2.0,
@@ -44,6 +45,12 @@ def export_c(out_dir: str | Path, track="synthetic-3100", ds: float = 2.0,
     CSV path or a :class:`tracks.Track`; ``None`` = ``synthetic-3100``), ``ds`` and ``nlp_model``
     choose the lap NLP; ``nlp=False`` skips it.  Building the written C needs no CasADi.
     """
+    trk = None
+    if nlp:  # the track and its grid step first: nothing is written for an NLP that cannot be built
+        from winglap.tracks import load_track
+
+        trk = load_track("synthetic-3100" if track is None else track) if not hasattr(track, "kappa_at") else track
+        grid_nodes(trk.length, ds, trk.name)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     car = car or default_car()
@@ -68,11 +75,8 @@ def export_c(out_dir: str | Path, track="synthetic-3100", ds: float = 2.0,
     written.update(aero_c=c, aero_h=h)
     write_aero_api(ms, cfuns, car, out, written)
     if nlp:
-        from winglap.tracks import load_track
-
         from winglap.ocp.solver.lap import LapOCP
 
-        trk = load_track("synthetic-3100" if track is None else track) if not hasattr(track, "kappa_at") else track
         ocp = LapOCP(trk, ds, nlp_model, car, aero_route="symbolic")  # theta (15) as the parameters
         if not ocp.hand_derivatives:
             raise ValueError(f"export_c: the NLP export needs a symbolic aero model, got {ocp.model.name!r}")

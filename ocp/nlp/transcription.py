@@ -24,6 +24,7 @@ decision variable (simultaneous design and trajectory optimisation).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -42,6 +43,44 @@ from winglap.ocp.nlp.layout import (CONTROL_VARS, N_CAR_AERO, N_CONTROLS, N_PATH
 #: the small Fx term keeps the nodes where the bang-bang longitudinal force switches from being
 #: degenerate, which warm re-solves need.  Why these values and what they cost: docs/solver.md.
 DEFAULT_REG = (1e-3, 1e-5)
+
+
+#: the coarsest grid: at least this many nodes per lap
+MIN_NODES = 50
+#: estimated peak memory of a lap OCP per grid node [bytes]: the solving process and a race
+#: worker together measured about 130 kB per node at 6200 nodes (synthetic-3100, ds 0.5),
+#: rounded up
+BYTES_PER_NODE = 150_000
+#: the largest estimated peak memory a grid may need [bytes]
+MAX_GRID_BYTES = 8_000_000_000
+
+
+def grid_nodes(length: float, ds, name: str = "the track") -> int:
+    """The node count ``N = round(length / ds)`` of the uniform grid of step about ``ds`` [m] on
+    a lap of ``length`` [m] (the track ``name``).
+
+    Raises ValueError, in one line with the allowed range, unless ``ds`` is a finite number in
+    (0, length / MIN_NODES] m and the grid's estimated peak memory (``BYTES_PER_NODE`` per
+    node) stays within ``MAX_GRID_BYTES``.  Every entry point that takes a grid step (the lap
+    OCP, the C export, the studies through them) calls this before building anything."""
+    L = float(length)
+    ds_max = L / MIN_NODES
+    allowed = f"must be a finite number in (0, {ds_max:.4g}] m for {name} (at least {MIN_NODES} nodes)"
+    try:
+        v = float(ds)
+    except (TypeError, ValueError):
+        raise ValueError(f"grid step ds = {ds!r}: {allowed}") from None
+    if not math.isfinite(v) or v <= 0.0 or v > ds_max:
+        raise ValueError(f"grid step ds = {v:g} m: {allowed}")
+    N = int(round(L / v))
+    need = N * BYTES_PER_NODE
+    if need > MAX_GRID_BYTES:
+        ds_min = L * BYTES_PER_NODE / MAX_GRID_BYTES
+        raise ValueError(
+            f"grid step ds = {v:g} m: {N} nodes on {name} would need about {need / 1e9:.3g} GB "
+            f"(estimate), more than the {MAX_GRID_BYTES / 1e9:.3g} GB allowed: ds must be in "
+            f"[{ds_min:.3g}, {ds_max:.4g}] m")
+    return N
 
 
 def node_function(car: CarParams) -> ca.Function:
@@ -132,7 +171,7 @@ def transcribe(track, ds: float, car: CarParams, model: AeroModel, *,
                reg: tuple[float, float] = DEFAULT_REG) -> Transcription:
     """Build the NLP on a uniform grid of spacing about ``ds`` [m] (dividing the lap exactly)."""
     L = float(track.length)
-    N = max(int(round(L / ds)), 20)
+    N = grid_nodes(L, ds, track.name)
     h = L / N
     s = np.arange(N) * h
     kappa = np.asarray(track.kappa_at(s), dtype=float)
