@@ -7,6 +7,7 @@ import functools
 import http.server
 import socket
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -132,3 +133,65 @@ def test_invalid_payload_is_not_cached(env: Path, tmp_path: Path, monkeypatch: p
 def test_unknown_name(env: Path):
     with pytest.raises(TrackError, match="Silverstone"):
         fetch_tumftm("Brooklands")
+
+
+class _DripHandler(http.server.BaseHTTPRequestHandler):
+    """Announces a large body, then sends one byte every 20 ms (at most 400 bytes: 8 s)."""
+
+    def do_GET(self):  # noqa: N802
+        self.send_response(200)
+        self.send_header("Content-Length", "1000000")
+        self.end_headers()
+        try:
+            for _ in range(400):
+                self.wfile.write(b"1")
+                self.wfile.flush()
+                time.sleep(0.02)
+        except OSError:  # the client gave up
+            pass
+
+    def log_message(self, *args):
+        pass
+
+
+def test_dripping_server_hits_the_overall_deadline(env: Path, monkeypatch: pytest.MonkeyPatch):
+    """Every byte arrives well within the socket timeout, yet the download stops at its deadline."""
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), _DripHandler)
+    thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
+    thread.start()
+    try:
+        monkeypatch.setenv("WINGLAP_TRACKS_URL", f"http://127.0.0.1:{server.server_address[1]}/")
+        t0 = time.monotonic()
+        with pytest.raises(TrackError, match="deadline") as exc:
+            fetch_tumftm("Spa", timeout=2.0, deadline=0.5)
+        assert time.monotonic() - t0 < 3.0
+        assert "Spa.csv" in str(exc.value)
+    finally:
+        server.shutdown()
+        server.server_close()
+        thread.join()
+    assert not env.exists() or list(env.iterdir()) == []
+
+
+def test_invalid_track_is_not_cached_and_says_so(env: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    """A download that parses but is not a valid track (an open line) stays out of the cache."""
+    site = tmp_path / "site"
+    site.mkdir()
+    rows = (SHARED / "Monza.csv").read_text().splitlines()
+    (site / "Monza.csv").write_text("\n".join(rows[: len(rows) // 2]) + "\n")
+    with serve(site) as (url, _):
+        monkeypatch.setenv("WINGLAP_TRACKS_URL", url)
+        with pytest.raises(TrackError, match="not a valid track") as exc:
+            load_track("Monza")
+    assert url + "Monza.csv" in str(exc.value) and "open line" in str(exc.value)
+    assert not env.exists() or list(env.iterdir()) == []
+
+
+def test_invalid_cached_file_names_the_file_to_delete(env: Path):
+    env.mkdir(parents=True)
+    rows = (SHARED / "Monza.csv").read_text().splitlines()
+    bad = env / "Monza.csv"
+    bad.write_text("\n".join(rows[: len(rows) // 2]) + "\n")
+    with pytest.raises(TrackError) as exc:
+        load_track("Monza")
+    assert str(bad) in str(exc.value) and "delete it" in str(exc.value)

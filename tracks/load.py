@@ -26,7 +26,7 @@ def load_track(spec: str | os.PathLike, ds: float | None = None) -> Track:
         return import_csv(path, ds=DEFAULT_DS_M if ds is None else ds)
     canon = canonical_tumftm_name(text)
     if canon is not None:
-        track = import_csv(fetch_tumftm(canon), ds=DEFAULT_DS_M if ds is None else ds, name=canon)
+        track = _import_cached(fetch_tumftm(canon), DEFAULT_DS_M if ds is None else ds, canon)
         return dataclasses.replace(track, source=tumftm_url(canon), meta=dict(track.meta, cache_path=track.source))
     looks_like_path = path.suffix.lower() == ".csv" or os.sep in text or "/" in text
     raise TrackError(
@@ -34,3 +34,11 @@ def load_track(spec: str | os.PathLike, ds: float | None = None) -> Track:
         + f"Give a bundled track ({', '.join(bundled_names())}), the path of a CSV centre-line file "
         f"(x_m,y_m,w_tr_right_m,w_tr_left_m), or a TUMFTM circuit name ({', '.join(tumftm_names())})"
     )
+
+
+def _import_cached(path: Path, ds: float, name: str) -> Track:
+    """Import a cached download; if it fails, the error names the cached file to delete."""
+    try:
+        return import_csv(path, ds=ds, name=name)
+    except TrackError as exc:
+        raise TrackError(f"{exc} (the cached download {path} is invalid: delete it to download it again)") from None
