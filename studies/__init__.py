@@ -7,7 +7,7 @@ _EXPORTS = {
     "lap_optimal_newton": ".optimise",
     "trust_region_newton": ".optimise",
     "lap_optimal_simultaneous": ".optimise",
-    "History": ".optimise",
+    "History": ".history",
     "lap_optimal_trust_region": ".external_trust_region",
     "run_wedge": ".wedge.study",
     "Season": ".season.driver",

@@ -22,12 +22,10 @@ computed.
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Callable
 
 import casadi as ca
@@ -35,46 +33,9 @@ import numpy as np
 from scipy.optimize import minimize
 
 from winglap.aero import AeroModel, get_model
-
-from winglap.ocp.solver.lap import LapOCP, SolveError
-
-
-@dataclass
-class History:
-    """One row per OCP solve of an optimisation (the results file's ``*_history`` arrays)."""
-
-    design: list = field(default_factory=list)  # (15,) physical
-    gradient: list = field(default_factory=list)  # dT/dtheta (15,)
-    lap: list = field(default_factory=list)
-    cla: list = field(default_factory=list)  # wing CLA
-    cda: list = field(default_factory=list)
-    cop: list = field(default_factory=list)
-    wall: list = field(default_factory=list)  # cumulative wall time [s]
-    iterations: list = field(default_factory=list)  # Ipopt iterations of each solve
-
-    def append(self, res, model: AeroModel, t0: float) -> None:
-        self.design.append(np.asarray(res.design, float).copy())
-        self.gradient.append(np.asarray(res.dT_dtheta, float).copy())
-        self.lap.append(res.lap_time)
-        cla, cda, cop = model.evaluate(res.design)
-        self.cla.append(cla)
-        self.cda.append(cda)
-        self.cop.append(cop)
-        self.wall.append(time.perf_counter() - t0)
-        self.iterations.append(res.iterations)
-
-    def __len__(self) -> int:
-        return len(self.lap)
-
-    def to_json(self) -> dict:
-        return {k: np.asarray(v).tolist() for k, v in self.__dict__.items()}
-
-    @classmethod
-    def from_json(cls, d: dict) -> "History":
-        h = cls()
-        for k, v in d.items():
-            setattr(h, k, [np.asarray(x) if isinstance(x, list) else x for x in v])
-        return h
+from winglap.ocp.solver.lap import LapOCP, SolveError, Warm
+from winglap.ocp.solver.results import LapResult
+from winglap.studies.history import History, HistoryError, decode, decode_dataclass, encode, encode_dataclass
 
 
 def ld_max(model: str | AeroModel, theta0=None) -> np.ndarray:
@@ -108,6 +69,7 @@ class OuterResult:
     n_solves: int
     wall_s: float
     message: str
+    stopped_by: str = "converged"  # or "solve budget": max_solves ended the loop
 
 
 def lap_optimal_outer(ocp: LapOCP, theta0=None, *, max_solves: int = 40, gtol: float = 1e-5,
@@ -163,7 +125,7 @@ def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: 
     """Minimise the lap time over the design box by a projected trust-region Newton method.
 
     Works in normalised coordinates z in [0, 1]^n.  Every iterate costs one OCP
-    solve (warm-started from the previous one); the gradient is the multiplier
+    solve (warm-started from the accepted iterate); the gradient is the multiplier
     gradient and the Hessian the reduced Hessian of the same KKT system
     (:meth:`LapOCP.design_hessian`), so the outer loop converges like Newton's
     method instead of building curvature from many solves.  Variables at a
@@ -171,24 +133,30 @@ def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: 
     solves ``(H_FF + mu I) p = -g_F`` with the Levenberg shift ``mu`` that keeps
     it in the trust region.  Stops when the projected gradient is below ``gtol``
     seconds per full design range, or the model predicts less than
-    ``min_gain_s`` seconds from the next step.
+    ``min_gain_s`` seconds from the next step, or after ``max_solves`` solves
+    (counting those already in ``history``).
 
     ``objective="lap"`` minimises the lap time T*(theta) (gradient dT*/dtheta);
     ``objective="nlp"`` minimises the NLP objective J* = T* + regularisation
     (gradient -lam_p, Hessian exact): the same problem the simultaneous NLP
     solves, so the two can be compared to solver accuracy.
+
+    After every solve and its accept/reject decision the loop's state goes into
+    ``history.state`` and ``on_solve(history)`` is called (a study writes its
+    history file there).  A ``history`` with a state continues from it exactly
+    (``theta0`` is then ignored): the same solves as a run that was never stopped.
     """
     sp = ocp.space
     D = sp.high - sp.low
     theta0 = sp.baseline if theta0 is None else sp.validate(theta0)
     hist = history if history is not None else History()
     t0 = time.perf_counter() - (hist.wall[-1] if len(hist) else 0.0)
-    n = len(sp)
 
     if objective not in ("lap", "nlp"):
         raise ValueError(f"objective must be 'lap' or 'nlp', got {objective!r}")
 
     accepted = {"warm": None}  # trials start from the accepted iterate's solution, not the last trial's
+    encoded = {"token": None, "result": None, "warm": None}  # the accepted iterate, encoded once
 
     def value(res):
         return res.lap_time if objective == "lap" else res.objective
@@ -202,15 +170,24 @@ def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: 
         res._warm = ocp.last_solution
         H = ocp.design_hessian() * np.outer(D, D)
         hist.append(res, ocp.model, t0)
-        if on_solve is not None:
-            on_solve(hist)
         g = res.dT_dtheta if objective == "lap" else res.dJ_dtheta
         return value(res), g * D, H, res
 
     def accept(res):
         accepted["warm"] = res._warm
 
+    def record_state(state: TrustRegionState) -> None:
+        res = state.token
+        if encoded["token"] is not res:
+            encoded.update(token=res, result=encode_dataclass(res), warm=encode_dataclass(res._warm))
+        hist.state = {"objective": objective, "z": encode(np.asarray(state.z, float)), "value": state.value,
+                      "grad": encode(state.grad), "hess": encode(state.hess), "radius": float(state.radius),
+                      "n_evals": state.n_evals, "result": encoded["result"], "warm": encoded["warm"]}
+
     def report(info):
+        record_state(info["state"])
+        if on_solve is not None:
+            on_solve(hist)
         if progress:
             res = info["token"]
             what = "start" if info["n_evals"] == 1 else ("accepted" if info["accepted"] else "rejected")
@@ -219,12 +196,44 @@ def lap_optimal_newton(ocp: LapOCP, theta0=None, *, max_solves: int = 25, gtol: 
                   f"{info['pgrad_max']:.2e} s  radius {info['radius']:.3f}  {what}  "
                   f"({res.iterations} it, {hist.wall[-1]:.1f} s elapsed)", file=sys.stderr, flush=True)
 
+    resume = _restore_state(hist, objective) if hist.state is not None else None
+    if resume is not None:
+        accepted["warm"] = resume.token._warm
+        encoded.update(token=resume.token, result=hist.state["result"], warm=hist.state["warm"])
+        max_evals = max_solves
+    else:
+        max_evals = max(1, max_solves - len(hist))
     nr = trust_region_newton(evaluate, sp.normalise(theta0), accept=accept, on_eval=report,
-                             max_evals=max(1, max_solves - len(hist)), gtol=gtol, radius=radius,
-                             min_gain=min_gain_s, xtol=0.0, unit=" s", evaluations="solves")
+                             max_evals=max_evals, gtol=gtol, radius=radius,
+                             min_gain=min_gain_s, xtol=0.0, unit=" s", evaluations="solves", resume=resume)
     best = nr.token
     return OuterResult(theta=best.design, lap=best.lap_time, result=best, history=hist,
-                       n_solves=len(hist), wall_s=time.perf_counter() - t0, message=nr.message)
+                       n_solves=len(hist), wall_s=time.perf_counter() - t0, message=nr.message,
+                       stopped_by="solve budget" if nr.budget_exhausted else "converged")
+
+
+def _restore_state(hist: History, objective: str) -> "TrustRegionState":
+    """The trust-region state a history recorded (:class:`HistoryError` if it does not fit)."""
+    s = hist.state
+    need = ("objective", "z", "value", "grad", "hess", "radius", "n_evals", "result", "warm")
+    missing = [k for k in need if k not in s]
+    if missing:
+        raise HistoryError(f"its trust-region state has no {', '.join(missing)}")
+    if s["objective"] != objective:
+        raise HistoryError(f"it minimised the {s['objective']} objective, this run the {objective} objective")
+    if s["n_evals"] != len(hist):
+        raise HistoryError(f"its trust-region state is after {s['n_evals']} solves but it has {len(hist)} rows")
+    try:
+        z, grad, hess = decode(s["z"]), decode(s["grad"]), decode(s["hess"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise HistoryError(f"its trust-region state cannot be read ({exc})") from None
+    n = len(hist.design[0]) if len(hist) else len(z)
+    if np.shape(z) != (n,) or np.shape(grad) != (n,) or np.shape(hess) != (n, n):
+        raise HistoryError(f"its trust-region state does not fit {n} design variables")
+    res = decode_dataclass(LapResult, s["result"], "accepted lap result")
+    res._warm = decode_dataclass(Warm, s["warm"], "accepted solution")
+    return TrustRegionState(z=z, value=float(s["value"]), grad=grad, hess=hess, token=res,
+                            radius=float(s["radius"]), n_evals=int(s["n_evals"]))
 
 
 def projected_gradient(z, g):
@@ -294,13 +303,30 @@ class NewtonResult:
     token: object  # the evaluate() token of the best (= last accepted) iterate
     n_evals: int
     message: str
+    budget_exhausted: bool = False  # max_evals ended the loop (not a convergence test)
+
+
+@dataclass
+class TrustRegionState:
+    """Where :func:`trust_region_newton` stands after an evaluation and its decision: the accepted
+    iterate (``z`` in [0, 1]^n, its value, gradient, Hessian and token), the trust radius and the
+    evaluations done.  Given back as ``resume=``, the loop continues exactly from there."""
+
+    z: np.ndarray
+    value: float
+    grad: np.ndarray
+    hess: np.ndarray
+    token: object
+    radius: float
+    n_evals: int
 
 
 def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = None, max_evals: int = 25,
                         gtol: float = 1e-4, radius: float = 0.5, min_gain: float = 1e-5,
                         xtol: float = 1e-4, on_eval: Callable | None = None,
                         error: type[Exception] = RuntimeError, unit: str = "",
-                        evaluations: str = "evaluations") -> NewtonResult:
+                        evaluations: str = "evaluations",
+                        resume: TrustRegionState | None = None) -> NewtonResult:
     """Projected trust-region Newton on [0, 1]^n for any objective: the loop of
     :func:`lap_optimal_newton`, of the season and of the external trust region.
 
@@ -310,7 +336,10 @@ def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = Non
     is accepted (``z0`` first), so the caller can warm-start the next trials
     from it.  ``on_eval(info)`` is called after each evaluation and its
     accept/reject decision with a dict ``z, value, grad, token, accepted, rho,
-    radius, pgrad_max, n_evals``.  Stops like ``lap_optimal_newton``: projected
+    radius, pgrad_max, n_evals`` of that evaluation and ``state``, the
+    :class:`TrustRegionState` after it; ``resume=`` such a state continues the
+    loop from it (no evaluation at ``z0``; ``max_evals`` counts the evaluations
+    before it too).  Stops like ``lap_optimal_newton``: projected
     gradient (max norm) below ``gtol``, a step below 1e-10, a full Newton step
     predicting less than ``min_gain``, or ``max_evals`` evaluations; and also
     when rejections have shrunk the trust radius below ``xtol`` (0 disables
@@ -322,8 +351,10 @@ def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = Non
     evaluation at ``z0`` raises ``error``.  ``unit`` (of the value, e.g. " s") and
     ``evaluations`` (what one evaluation is called) only word the stop message.
     """
-    z = np.asarray(z0, float).copy()
-    n_evals = 0
+    z = np.asarray(z0 if resume is None else resume.z, float).copy()
+    n_evals = 0 if resume is None else int(resume.n_evals)
+    if resume is not None:
+        radius = float(resume.radius)
 
     def call(zz):
         nonlocal n_evals
@@ -331,26 +362,33 @@ def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = Non
         v, g, H, tok = evaluate(zz)
         return float(v), np.asarray(g, float), np.asarray(H, float), tok
 
-    def report(zz, v, g, tok, accepted, rho, pg):
+    def report(zz, v_, g_, tok_, accepted, rho, pg):
         if on_eval is not None:
-            on_eval({"z": zz, "value": v, "grad": g, "token": tok, "accepted": accepted, "rho": rho,
+            state = TrustRegionState(z=z.copy(), value=v, grad=g, hess=H, token=tok, radius=radius, n_evals=n_evals)
+            on_eval({"z": zz, "value": v_, "grad": g_, "token": tok_, "accepted": accepted, "rho": rho,
                      "radius": radius, "pgrad_max": float(np.abs(pg).max()) if pg is not None else float("nan"),
-                     "n_evals": n_evals})
+                     "n_evals": n_evals, "state": state})
 
-    v, g, H, tok = call(z)
-    if not math.isfinite(v):
-        raise error(f"the objective could not be evaluated at the starting point ({tok})")
-    if accept is not None:
-        accept(tok)
-    report(z, v, g, tok, True, float("nan"), projected_gradient(z, g))
+    if resume is None:
+        v, g, H, tok = call(z)
+        if not math.isfinite(v):
+            raise error(f"the objective could not be evaluated at the starting point ({tok})")
+        if accept is not None:
+            accept(tok)
+        report(z, v, g, tok, True, float("nan"), projected_gradient(z, g))
+    else:
+        v, g, H, tok = float(resume.value), np.asarray(resume.grad, float), np.asarray(resume.hess, float), resume.token
     message = f"maximum number of {evaluations} reached"
+    budget = True
     while n_evals < max_evals:
         pg = projected_gradient(z, g)
         if np.abs(pg).max() < gtol:
             message = f"projected gradient below {gtol:g}{unit} per design range"
+            budget = False
             break
         if radius < xtol:
             message = f"trust radius below {xtol:g} of the design range (converged to the solver's accuracy)"
+            budget = False
             break
         step = _box_newton_step(z, g, H, pg != 0.0, radius)
         z_new = np.clip(z + step, 0.0, 1.0)
@@ -358,9 +396,11 @@ def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = Non
         pred = -(g @ step + 0.5 * step @ H @ step)
         if np.linalg.norm(step) < 1e-10:
             message = "step below 1e-10 (converged to the solver's accuracy)"
+            budget = False
             break
         if pred <= min_gain and np.linalg.norm(step) < 0.99 * radius:
             message = f"full Newton step predicts less than {min_gain:g}{unit}"
+            budget = False
             break
         v_new, g_new, H_new, tok_new = call(z_new)
         # a model that predicts no decrease (pred <= 0) cannot accept a step
@@ -375,7 +415,7 @@ def trust_region_newton(evaluate: Callable, z0, *, accept: Callable | None = Non
         else:
             radius = 0.25 * np.linalg.norm(step)
         report(z_new, v_new, g_new, tok_new, accepted, rho, projected_gradient(z_new, g_new) if math.isfinite(v_new) else None)
-    return NewtonResult(z=z, value=v, token=tok, n_evals=n_evals, message=message)
+    return NewtonResult(z=z, value=v, token=tok, n_evals=n_evals, message=message, budget_exhausted=budget)
 
 
 def lap_optimal_simultaneous(track, ds: float, model: str | AeroModel, theta0=None, car=None,

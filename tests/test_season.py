@@ -17,7 +17,6 @@ from winglap.studies.season.evaluator import TrackEvaluator, TrackJob
 from winglap.studies.season.inputs import SeasonError, parse_tracks, parse_weights
 from winglap.studies.season.optimiser import trust_region_newton
 from winglap.ocp.solver.lap import LapOCP
-from winglap.tracks import load_track
 
 TRACKS = ["synthetic-3100", "synthetic-power"]
 WEIGHTS = [2.0, 1.0]
@@ -118,9 +117,9 @@ def test_trust_region_newton_on_a_box_quadratic():
         trust_region_newton(lambda z: (np.nan, z, np.eye(3), "x"), np.zeros(3))
 
 
-def test_trials_start_from_the_accepted_iterate():
+def test_trials_start_from_the_accepted_iterate(s3100):
     """A trial after a rejected (far) trial is warm-started from the accepted iterate's solution."""
-    ev = TrackEvaluator(TrackJob(load_track("synthetic-3100"), 12.0, "seed-incar"))
+    ev = TrackEvaluator(TrackJob(s3100, 12.0, "seed-incar"))
     seen = []
     solve = ev.ocp.solve
 
@@ -145,11 +144,11 @@ def test_trials_start_from_the_accepted_iterate():
         ev.accept(2)
 
 
-def test_one_track_season_is_lap_optimal_newton():
+def test_one_track_season_is_lap_optimal_newton(s3100):
     """With one track and weight 1 the season loop takes exactly lap_optimal_newton's steps."""
     r = season_optimum(["synthetic-3100"], backend="serial", ds=10.0, max_evals=4, progress=False)
     with blas_threads(1):  # as every season evaluation runs (see winglap.ocp.solver.blas)
-        ref = lap_optimal_newton(LapOCP(load_track("synthetic-3100"), 10.0), max_solves=4, progress=False)
+        ref = lap_optimal_newton(LapOCP(s3100, 10.0), max_solves=4, progress=False)
     assert r.lap == ref.lap
     np.testing.assert_array_equal(r.theta, ref.theta)
     np.testing.assert_array_equal(np.array(r.history.lap), np.array(ref.history.lap))

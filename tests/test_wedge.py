@@ -1,5 +1,6 @@
 """The wedge study: L/D-max wing versus lap-optimal wing."""
 import json
+import re
 
 import numpy as np
 import pytest
@@ -73,7 +74,7 @@ def test_table_reports_every_variable_and_the_sign(wedge):
 
 
 @pytest.mark.slow
-def test_outer_loop_and_simultaneous_nlp_agree():
+def test_outer_loop_and_simultaneous_nlp_agree(s3100):
     """Outer loop (lap time, multiplier gradient) and the simultaneous NLP (design as variables).
 
     The simultaneous NLP minimises lap time + steering-rate regularisation jointly, the outer loop
@@ -84,9 +85,8 @@ def test_outer_loop_and_simultaneous_nlp_agree():
     gradient and the reduced Hessian at the outer optimum)."""
     from winglap.studies.optimise import lap_optimal_newton, lap_optimal_simultaneous
     from winglap.ocp.solver.lap import LapOCP
-    from winglap.tracks import load_track
 
-    tr = load_track("synthetic-3100")
+    tr = s3100
     ocp = LapOCP(tr, ds=8.0, reg=(1e-4, 0.0))
     outer = lap_optimal_newton(ocp, progress=False)
     simul, _ = lap_optimal_simultaneous(tr, 8.0, "seed-incar", reg=(1e-4, 0.0))
@@ -168,3 +168,135 @@ def test_the_wedge_refuses_an_external_solver_before_any_solve(tmp_path):
     with pytest.raises(ValueError, match="external solver without second derivatives.*lap_optimal_trust_region"):
         run_wedge("synthetic-3100", tmp_path, ds=20.0, model=ExternalAeroModel(wing, name="ext"), animation=False)
     assert calls == []  # refused up front, not after pass A
+
+
+# -- resume, solve budget, interruption ------------------------------------------------
+class _Interrupt(KeyboardInterrupt):
+    """Ctrl-C during an OCP solve (raised by the counting solve below)."""
+
+
+@pytest.fixture
+def counted_solves(monkeypatch):
+    """Counts LapOCP.solve calls; ``stop_after[0] = k`` raises Ctrl-C at the start of solve k + 1."""
+    from winglap.ocp.solver.lap import LapOCP
+
+    solve = LapOCP.solve
+    calls, stop_after = [], [None]
+
+    def counting(self, *args, **kw):
+        if stop_after[0] is not None and len(calls) >= stop_after[0]:
+            raise _Interrupt
+        calls.append(1)
+        return solve(self, *args, **kw)
+
+    monkeypatch.setattr(LapOCP, "solve", counting)
+    return calls, stop_after
+
+
+def test_uninterrupted_wedge_says_it_converged(wedge):
+    _, s = wedge
+    assert s["stopped_by"] == "converged" and s["outer_loop"]["stopped_by"] == "converged"
+    assert "solve budget" not in table(s)
+
+
+def test_resume_after_a_budget_stop_and_a_ctrl_c_takes_the_uninterrupted_solves(wedge, tmp_path, counted_solves):
+    """Stopped by --max-solves 3, resumed, interrupted by Ctrl-C during a solve, resumed again: the
+    same OCP solves as the uninterrupted run (no baseline, L/D-max or start design solved twice),
+    the same optimum and history bit for bit."""
+    ref_out, ref = wedge
+    ref_npz = load_wedge(ref["results_file"])
+    calls, stop_after = counted_solves
+
+    s1 = run_wedge("synthetic-3100", tmp_path, ds=8.0, max_solves=3, animation=False)
+    assert s1["stopped_by"] == "solve budget" and "maximum number of solves" in s1["outer_loop"]["message"]
+    assert "stopped by the solve budget" in table(s1)
+    assert len(calls) == 3 + 2
+    assert len(json.loads((tmp_path / "history.json").read_text())["lap"]) == 3
+    npz_before = (tmp_path / "wedge.npz").read_bytes()
+
+    stop_after[0] = len(calls) + 2  # two more outer-loop solves, then Ctrl-C inside the next one
+    with pytest.raises(KeyboardInterrupt):
+        run_wedge("synthetic-3100", tmp_path, ds=8.0, resume=True, animation=False)
+    assert len(calls) == 3 + 2 + 2
+    h = json.loads((tmp_path / "history.json").read_text())  # every finished solve, still valid JSON
+    assert len(h["lap"]) == 5 and h["state"]["n_evals"] == 5
+    assert (tmp_path / "wedge.npz").read_bytes() == npz_before  # the results file was not touched
+    assert not list(tmp_path.glob("*.tmp*"))
+
+    stop_after[0] = None
+    s3 = run_wedge("synthetic-3100", tmp_path, ds=8.0, resume=True, animation=False)
+    assert len(calls) == ref["n_solves"] == s3["n_solves"]
+    assert s3["stopped_by"] == "converged" and s3["outer_loop"]["message"] == ref["outer_loop"]["message"]
+    d = load_wedge(s3["results_file"])
+    for k in ("lap_history", "design_history", "adjoint_history", "theta_opt", "lap_opt", "lap_init", "lap_ld_opt"):
+        np.testing.assert_array_equal(d[k], ref_npz[k], err_msg=k)
+    assert s3["lap_opt"] == ref["lap_opt"]
+
+
+def _history_of(tmp_path, **run) -> None:
+    from winglap.studies.history import History
+    from winglap.studies.wedge.study import run_identity
+    from winglap.ocp.car.params import default_car
+    from winglap.tracks import load_track
+
+    ident = run_identity(load_track(run.pop("track", "synthetic-3100")), run.pop("ds", 8.0),
+                         get_model(run.pop("aero", "seed-incar")), default_car())
+    ident.update(run)
+    (tmp_path / "history.json").write_text(json.dumps(History(run=ident).to_json()))
+
+
+@pytest.mark.parametrize("other, says", [
+    (dict(track="synthetic-power"), "it was run on track synthetic-power, this run is synthetic-3100"),
+    (dict(ds=4.0), "it was run at ds 4.0 m, this run at ds 8.0 m"),
+    (dict(aero="seed"), "it was run with aero model seed, this run with seed-incar"),
+    (dict(track_sha256="0" * 64), "the geometry of track synthetic-3100 differs"),
+    (dict(car_sha256="0" * 64), "other car parameters"),
+])
+def test_resume_refuses_a_history_of_another_run(tmp_path, counted_solves, other, says):
+    _history_of(tmp_path, **other)
+    with pytest.raises(ValueError, match=f"^cannot resume from {re.escape(str(tmp_path / 'history.json'))}: .*{says}"):
+        run_wedge("synthetic-3100", tmp_path, ds=8.0, model="seed-incar", resume=True, animation=False)
+    assert counted_solves[0] == []
+
+
+@pytest.mark.parametrize("text, says", [
+    ("[]", "it holds a JSON list, not a history object"),
+    ("{}", "it has no design, gradient, lap"),
+    (json.dumps({"lap": [41.0], "gradient": [[0.0]]}), "it has no design"),
+    ('{"design": [[0.3, 1.5], [0.3', "not valid JSON"),
+    (json.dumps({k: [] for k in ("design", "gradient", "lap", "cla", "cda", "cop", "wall", "iterations")}),
+     "does not say which track"),
+])
+def test_resume_refuses_a_malformed_history_naming_the_file(tmp_path, counted_solves, text, says):
+    (tmp_path / "history.json").write_text(text)
+    with pytest.raises(ValueError, match=f"^cannot resume from {re.escape(str(tmp_path / 'history.json'))}: .*{says}"):
+        run_wedge("synthetic-3100", tmp_path, ds=8.0, resume=True, animation=False)
+    assert counted_solves[0] == []
+
+
+@pytest.mark.parametrize("n", [0, -1])
+def test_max_solves_below_one_is_refused(tmp_path, counted_solves, capsys, n):
+    from winglap.studies.wedge.study import main
+
+    with pytest.raises(ValueError, match="--max-solves must be a whole number >= 1"):
+        run_wedge("synthetic-3100", tmp_path, ds=8.0, max_solves=n, animation=False)
+    assert main(["--out", str(tmp_path), "--ds", "8", "--max-solves", str(n)]) == 1
+    assert "--max-solves" in capsys.readouterr().err
+    assert counted_solves[0] == []
+
+
+def test_an_interrupted_results_write_leaves_the_previous_file(tmp_path, monkeypatch, wedge):
+    from winglap.studies.wedge import results
+
+    data = load_wedge(wedge[1]["results_file"])
+    path = results.save_wedge(tmp_path / "wedge.npz", data)
+    before = path.read_bytes()
+
+    def half_write(file, **arrays):
+        open(file, "wb").write(b"PK\x03\x04 half")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(results.np, "savez", half_write)
+    with pytest.raises(KeyboardInterrupt):
+        results.save_wedge(path, dict(data, lap_opt=np.float64(1.0)))
+    assert path.read_bytes() == before and not list(tmp_path.glob("*.tmp*"))

@@ -47,11 +47,17 @@ class ResultsFileError(ValueError):
 
 
 def save_wedge(path: str | Path, data: dict) -> Path:
+    """Check ``data`` against the schema and write it to ``path`` in one rename: written to a
+    temporary file first, so an interruption leaves the previous file (or none), never half of one."""
     check_schema(data, str(path))
     path = Path(path)
     tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, **{k: np.asarray(v) for k, v in data.items()})
-    tmp.replace(path)
+    try:
+        np.savez(tmp, **{k: np.asarray(v) for k, v in data.items()})
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return path
 
 

@@ -20,8 +20,12 @@ from pathlib import Path
 import numpy as np
 
 from winglap.aero import DEFAULT_LAP_MODEL, get_model
-from winglap.studies.optimise import History, ld_max, lap_optimal_newton
+from winglap.ocp.car.params import default_car
+from winglap.ocp.solver.compiled import track_geometry_hash
 from winglap.ocp.solver.lap import LapOCP
+from winglap.ocp.solver.results import LapResult
+from winglap.studies.history import History, HistoryError, car_checksum, decode_dataclass, encode_dataclass
+from winglap.studies.optimise import ld_max, lap_optimal_newton
 from winglap.studies.wedge.plots import plot_design_bars, plot_history, plot_speed_difference
 from winglap.studies.wedge.results import save_wedge
 from winglap.tracks import load_track
@@ -31,10 +35,86 @@ def log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+def run_identity(track, ds: float, model, car) -> dict:
+    """What a wedge history was computed for: track name and geometry checksum, grid step [m],
+    aero model, car-parameter checksum.  A resume must match it."""
+    return {"track": track.name, "track_sha256": track_geometry_hash(track), "ds": float(ds),
+            "aero_model": model.name, "car_sha256": car_checksum(car)}
+
+
+def identity_differences(was: dict, now: dict) -> list[str]:
+    """What differs between the run a history was computed for and this run, in words."""
+    out = []
+    if was.get("track") != now["track"]:
+        out.append(f"it was run on track {was.get('track')}, this run is {now['track']}")
+    elif was.get("track_sha256") != now["track_sha256"]:
+        out.append(f"the geometry of track {now['track']} differs from the one it was run on")
+    if was.get("ds") != now["ds"]:
+        out.append(f"it was run at ds {was.get('ds')} m, this run at ds {now['ds']} m")
+    if was.get("aero_model") != now["aero_model"]:
+        out.append(f"it was run with aero model {was.get('aero_model')}, this run with {now['aero_model']}")
+    if was.get("car_sha256") != now["car_sha256"]:
+        out.append("it was run with other car parameters")
+    return out
+
+
+def load_history(path: Path, identity: dict) -> History:
+    """The history at ``path`` if it belongs to this run; ValueError naming the file and what is
+    wrong (unreadable, malformed, or computed for another track, grid, aero model or car)."""
+    try:
+        raw = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"cannot resume from {path}: it is not valid JSON (truncated?): {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"cannot resume from {path}: {exc}") from None
+    try:
+        h = History.from_json(raw)
+    except HistoryError as exc:
+        raise ValueError(f"cannot resume from {path}: {exc}") from None
+    if not h.run:
+        raise ValueError(f"cannot resume from {path}: it does not say which track, grid and aero model it was "
+                         "run for")
+    diff = identity_differences(h.run, identity)
+    if diff:
+        raise ValueError(f"cannot resume from {path}: " + "; ".join(diff))
+    if len(h) and h.state is None:
+        raise ValueError(f"cannot resume from {path}: it has {len(h)} solves but no trust-region state")
+    return h
+
+
+def write_json_atomically(path: Path, obj: dict) -> None:
+    """``path`` replaced by ``obj`` as JSON in one rename: an interruption leaves the old or the new file."""
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(obj))
+    tmp.replace(path)
+
+
+def kept_result(history: History, name: str, solve, on_new, source: Path) -> LapResult:
+    """The lap result ``name`` from the history (read from ``source``), or ``solve()`` kept there
+    (then ``on_new(history)``)."""
+    if name in history.results:
+        try:
+            return decode_dataclass(LapResult, history.results[name], f"{name} lap result")
+        except HistoryError as exc:
+            raise ValueError(f"cannot resume from {source}: {exc}") from None
+    res = solve()
+    history.results[name] = encode_dataclass(res)
+    on_new(history)
+    return res
+
+
 def run_wedge(track_spec: str, out_dir: str | Path, *, ds: float = 2.0, model: str = DEFAULT_LAP_MODEL,
               max_solves: int = 25, resume: bool = False, animation: bool = True) -> dict:
-    """Run the study; returns the summary (laps [s], the three wings, the outer loop, the files)."""
+    """Run the study; returns the summary (laps [s], the three wings, the outer loop, the files).
+
+    ``max_solves`` (>= 1) caps the outer loop's OCP solves, those of a resumed history included.
+    ``resume`` continues from ``out_dir/history.json`` if it exists: the baseline and L/D-max laps
+    and the loop's state are taken from it, so no finished solve is redone; a history of another
+    run (track, grid, aero model, car) or a malformed one is refused.
+    """
     t_start = time.perf_counter()
+    if isinstance(max_solves, bool) or not isinstance(max_solves, int) or max_solves < 1:
+        raise ValueError(f"wedge: --max-solves must be a whole number >= 1, got {max_solves!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     model = get_model(model)
@@ -45,31 +125,30 @@ def run_wedge(track_spec: str, out_dir: str | Path, *, ds: float = 2.0, model: s
             "winglap.studies.external_trust_region.lap_optimal_trust_region (see docs/external_solver.md)")
     sp = model.space
     track = load_track(track_spec)
+    car = default_car()
+    identity = run_identity(track, ds, model, car)
+    hist_file = out / "history.json"
+    history = load_history(hist_file, identity) if resume and hist_file.exists() else History(run=identity)
     log(f"wedge: {track.name} ({track.length:.0f} m), ds {ds} m, aero {model.name}")
+    if resume and hist_file.exists():
+        log(f"  resuming from {hist_file} ({len(history)} outer-loop solves done)")
+
+    def write_history(h: History) -> None:
+        write_json_atomically(hist_file, h.to_json())
 
     theta_init = sp.baseline
     theta_ld = ld_max(model)
-    ocp = LapOCP(track, ds=ds, model=model)
-    r_init = ocp.solve(theta_init)
+    ocp = LapOCP(track, ds=ds, model=model, car=car)
+    r_init = kept_result(history, "baseline", lambda: ocp.solve(theta_init), write_history, hist_file)
     log(f"  baseline wing: lap {r_init.lap_time:.4f} s ({r_init.iterations} it)")
-    r_ld = ocp.solve(theta_ld)
+    r_ld = kept_result(history, "ld_max", lambda: ocp.solve(theta_ld), write_history, hist_file)
     log(f"  L/D-max wing (L/D {model.summary(theta_ld)['L_over_D']:.2f}): lap {r_ld.lap_time:.4f} s")
 
-    hist_file = out / "history.json"
-    history, start = History(), theta_init
-    if resume and hist_file.exists():
-        history = History.from_json(json.loads(hist_file.read_text()))
-        if len(history):
-            start = history.design[int(np.argmin(history.lap))]
-            log(f"  resuming from {hist_file} ({len(history)} solves done)")
-
-    def write_history(h: History) -> None:
-        tmp = hist_file.with_suffix(".tmp")
-        tmp.write_text(json.dumps(h.to_json()))
-        tmp.replace(hist_file)
-
     log("  lap-time-optimal wing (outer loop):")
-    opt = lap_optimal_newton(ocp, start, max_solves=max_solves, history=history, on_solve=write_history)
+    try:
+        opt = lap_optimal_newton(ocp, theta_init, max_solves=max_solves, history=history, on_solve=write_history)
+    except HistoryError as exc:
+        raise ValueError(f"cannot resume from {hist_file}: {exc}") from None
     log(f"  outer loop: {opt.message}")
     r_opt = opt.result
     h = opt.history
@@ -111,7 +190,9 @@ def run_wedge(track_spec: str, out_dir: str | Path, *, ds: float = 2.0, model: s
         "track": track.name, "aero_model": model.name,
         "wings": {lab: {**model.summary(th), "lap_time_s": r.lap_time} for lab, th, r in
                   (("baseline", theta_init, r_init), ("ld_max", theta_ld, r_ld), ("lap_opt", r_opt.design, r_opt))},
-        "outer_loop": {"message": opt.message, "solves": len(h), "wall_s": opt.wall_s},
+        "outer_loop": {"message": opt.message, "solves": len(h), "wall_s": opt.wall_s,
+                       "stopped_by": opt.stopped_by},
+        "stopped_by": opt.stopped_by,
         "wall_time_total_s": time.perf_counter() - t_start,
         "files": {k: str(v) for k, v in files.items()},
     }
@@ -144,11 +225,14 @@ def table(summary: dict) -> str:
                 f"minus baseline: {summary['lap_opt'] - summary['lap_init']:+.3f} s")
     rows.append(f"{summary['n_solves']} OCP solves, {summary['wall_time_total_s']:.1f} s; "
                 f"results: {summary['results_file']}")
+    if summary.get("stopped_by") == "solve budget":
+        rows.append(f"the outer loop was stopped by the solve budget before it converged "
+                    f"({summary['outer_loop']['message']}; --max-solves, --resume to go on)")
     return "\n".join(rows)
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m winglap.studies.wedge", description=__doc__.splitlines()[0])
     ap.add_argument("--track", default="synthetic-3100")
     ap.add_argument("--out", default="wedge-out")
     ap.add_argument("--ds", type=float, default=2.0)
@@ -158,8 +242,12 @@ def main(argv=None) -> int:
     ap.add_argument("--no-animation", action="store_true")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
-    s = run_wedge(a.track, a.out, ds=a.ds, model=a.aero, max_solves=a.max_solves, resume=a.resume,
-                  animation=not a.no_animation)
+    try:
+        s = run_wedge(a.track, a.out, ds=a.ds, model=a.aero, max_solves=a.max_solves, resume=a.resume,
+                      animation=not a.no_animation)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     print(json.dumps(s, default=float) if a.json else table(s))
     return 0
 
