@@ -10,15 +10,35 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
+import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
 
 class DesignError(ValueError):
     """A design vector or design input that cannot be used (says which variable and why)."""
+
+
+def _fmt(x: float) -> str:
+    """``x`` short (``%g``) when that is exact, else every digit (repr): a value just outside
+    a bound must not print as the bound itself."""
+    x = float(x)
+    short = f"{x:g}"
+    return short if float(short) == x else repr(x)
+
+
+def _number(name: str, value: Any) -> float:
+    """``value`` as a float if it is a real number (not a bool, not a string), else DesignError
+    naming the variable and the type."""
+    if isinstance(value, (bool, np.bool_)):
+        raise DesignError(f"design variable {name}: value {value!r} is a boolean, not a number")
+    if isinstance(value, numbers.Real):
+        return float(value)
+    raise DesignError(f"design variable {name}: value {value!r} is a {type(value).__name__}, not a number")
 
 
 @dataclass(frozen=True)
@@ -130,28 +150,58 @@ class DesignSpace:
             slack = rtol * (v.high - v.low)
             if x < v.low - slack or x > v.high + slack:
                 raise DesignError(
-                    f"design variable {v.name} = {x:g} {v.unit} is outside its bounds [{v.low:g}, {v.high:g}]"
+                    f"design variable {v.name} = {_fmt(x)} {v.unit} is outside its bounds "
+                    f"[{_fmt(v.low)}, {_fmt(v.high)}]"
                 )
         return np.clip(arr, self.low, self.high)
 
     # -- parsing user input --------------------------------------------
     def from_mapping(self, values: Mapping[str, float], *, base=None) -> np.ndarray:
-        """Baseline (or ``base``) with the named entries overridden; unknown names refused."""
+        """Baseline (or ``base``) with the named entries overridden.
+
+        Refused (:class:`DesignError` naming the variable): unknown names, values that
+        are not real numbers (strings, booleans, null, lists), NaN/inf, values outside
+        the bounds.
+        """
         theta = (self.baseline if base is None else np.asarray(base, dtype=float)).copy()
         for name, val in values.items():
-            i = self.index(name)
-            try:
-                theta[i] = float(val)
-            except (TypeError, ValueError):
-                raise DesignError(f"design variable {name}: value {val!r} is not a number") from None
+            theta[self.index(name)] = _number(name, val)
         return self.validate(theta)
 
-    def parse(self, spec: str | Sequence[str] | None) -> np.ndarray:
+    def _from_file(self, path: Path, strict: bool) -> np.ndarray:
+        """The design in the JSON file ``path`` (see :meth:`parse`); errors name the file."""
+        try:
+            data = json.loads(path.read_text(encoding="utf-8-sig"))
+        except UnicodeDecodeError as exc:
+            raise DesignError(f"design file {path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+        except OSError as exc:
+            raise DesignError(f"design file {path}: cannot read ({exc.strerror or exc})") from None
+        except json.JSONDecodeError as exc:
+            raise DesignError(f"design file {path}: invalid JSON ({exc})") from None
+        if isinstance(data, dict) and "design" in data and isinstance(data["design"], dict):
+            data = data["design"]  # accept the output of `winglap solve --json`
+        if not isinstance(data, dict):
+            raise DesignError(f"design file {path}: expected a JSON object {{name: value}}")
+        missing = [n for n in self.names if n not in data]
+        if missing and strict:
+            raise DesignError(f"design file {path}: missing {len(missing)} of {len(self)} variables: "
+                              f"{', '.join(missing)}")
+        try:
+            theta = self.from_mapping(data)
+        except DesignError as exc:
+            raise DesignError(f"design file {path}: {exc}") from None
+        if missing:
+            print(f"design file {path}: {len(missing)} of {len(self)} variables missing, baseline taken "
+                  f"for {', '.join(missing)}", file=sys.stderr, flush=True)
+        return theta
+
+    def parse(self, spec: str | Sequence[str] | None, *, strict: bool = False) -> np.ndarray:
         """Parse the CLI design argument.
 
         ``None`` or ``"baseline"``: the baseline; a path to a JSON file
-        ``{name: value}``; or ``name=value`` overrides of the baseline (one
-        string or a list of them).
+        ``{name: value}`` (numbers only; variables it leaves out take the baseline,
+        said in one line on stderr, or refused with ``strict=True``); or
+        ``name=value`` overrides of the baseline (one string or a list of them).
         """
         if spec is None:
             return self.baseline
@@ -164,23 +214,24 @@ class DesignSpace:
                 raise DesignError(
                     f"design {items[0]!r}: not 'baseline', not name=value, and no such JSON file"
                 )
-            try:
-                data = json.loads(path.read_text())
-            except json.JSONDecodeError as exc:
-                raise DesignError(f"design file {path}: invalid JSON ({exc})") from None
-            if isinstance(data, dict) and "design" in data and isinstance(data["design"], dict):
-                data = data["design"]  # accept the output of `winglap solve --json`
-            if not isinstance(data, dict):
-                raise DesignError(f"design file {path}: expected a JSON object {{name: value}}")
-            return self.from_mapping(data)
+            return self._from_file(path, strict)
         overrides = {}
         for item in items:
             for tok in item.replace(",", " ").split():
                 if "=" not in tok:
                     raise DesignError(f"design override {tok!r} is not of the form name=value")
                 k, _, val = tok.partition("=")
-                overrides[k.strip()] = val.strip()
+                name = self.names[self.index(k.strip())]  # an unknown name is refused first
+                overrides[name] = _override_value(name, val.strip())
         return self.from_mapping(overrides)
+
+
+def _override_value(name: str, text: str) -> float:
+    """The number of a ``name=value`` override (DesignError naming the variable otherwise)."""
+    try:
+        return float(text)
+    except ValueError:
+        raise DesignError(f"design variable {name}: value {text!r} is not a number") from None
 
 
 REAR_WING = DesignSpace(

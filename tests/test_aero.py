@@ -1,4 +1,6 @@
 """Reference surrogate, composition, design space."""
+import json
+
 import casadi as ca
 import jax
 import jax.numpy as jnp
@@ -165,3 +167,72 @@ def test_incar_scaling_leaves_ld_max_design_unchanged():
 def test_unknown_model_lists_the_available_ones():
     with pytest.raises(ValueError, match="seed-incar"):
         get_model("nope")
+
+
+def _design_file(tmp_path, content, name="d.json"):
+    p = tmp_path / name
+    if isinstance(content, bytes):
+        p.write_bytes(content)
+    else:
+        p.write_text(content)
+    return p
+
+
+def test_design_file_with_missing_keys_says_so_or_is_refused_when_strict(tmp_path, capsys):
+    p = _design_file(tmp_path, '{"chord": 0.25, "span": 1.5}')
+    th = SP.parse(str(p))
+    err = capsys.readouterr().err
+    assert th[0] == 0.25 and np.array_equal(th[2:], SP.baseline[2:])
+    assert err.count("\n") == 1 and str(p) in err and "13 of 15" in err and "baseline" in err
+    assert "sweep_deg" in err and "tip_washout_deg" in err and "chord" not in err.split("for", 1)[1]
+    with pytest.raises(DesignError, match=r"missing 13 of 15 variables: sweep_deg, twist_deg"):
+        SP.parse(str(p), strict=True)
+    full = _design_file(tmp_path, json.dumps(SP.to_dict(SP.baseline)), "full.json")
+    assert np.array_equal(SP.parse(str(full), strict=True), SP.baseline)
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("value, words", [
+    ('"0.31"', ["chord", "'0.31'", "str", "not a number"]),
+    ("true", ["chord", "True", "boolean", "not a number"]),
+    ("null", ["chord", "None", "not a number"]),
+    ("[0.3]", ["chord", "list", "not a number"]),
+    ("NaN", ["chord", "nan", "not finite"]),
+    ("Infinity", ["chord", "inf", "not finite"]),
+])
+def test_design_file_non_numbers_and_non_finite_are_refused(tmp_path, value, words):
+    p = _design_file(tmp_path, '{"chord": %s}' % value)
+    with pytest.raises(DesignError) as exc:
+        SP.parse(str(p))
+    for w in words + [str(p)]:
+        assert w in str(exc.value), str(exc.value)
+
+
+def test_design_override_non_numbers_and_non_finite_are_refused():
+    for spec, words in [("chord=abc", ["chord", "'abc'", "not a number"]), ("chord=nan", ["chord", "not finite"]),
+                        ("gurney_mm=inf", ["gurney_mm", "not finite"]), ("nosuch=abc", ["unknown", "nosuch"])]:
+        with pytest.raises(DesignError) as exc:
+            SP.parse(spec)
+        for w in words:
+            assert w in str(exc.value), str(exc.value)
+    with pytest.raises(DesignError, match="is a boolean"):
+        SP.from_mapping({"chord": True})
+
+
+def test_design_file_not_utf8_names_the_file(tmp_path):
+    p = _design_file(tmp_path, '{"chord": 0.3, "note": "Nürburgring"}'.encode("latin-1"), "latin1.json")
+    with pytest.raises(DesignError, match=r"latin1\.json: not UTF-8"):
+        SP.parse(str(p))
+    bom = _design_file(tmp_path, b"\xef\xbb\xbf" + json.dumps(SP.to_dict(SP.baseline)).encode(), "bom.json")
+    assert np.array_equal(SP.parse(str(bom)), SP.baseline)
+
+
+def test_out_of_bounds_value_prints_enough_digits_to_differ_from_the_bound():
+    with pytest.raises(DesignError) as exc:
+        SP.parse("chord=0.2199999")
+    assert "chord = 0.2199999 m is outside its bounds [0.22, 0.4]" in str(exc.value)
+    with pytest.raises(DesignError) as exc:
+        SP.validate(np.r_[0.21999999999, SP.baseline[1:]])
+    assert "chord = 0.21999999999 m" in str(exc.value)
+    with pytest.raises(DesignError, match=r"chord = 0\.5 m is outside its bounds \[0\.22, 0\.4\]"):
+        SP.parse("chord=0.5")
