@@ -218,11 +218,12 @@ def test_study_summary_and_files(tmp_path):
 
 def test_cli_wiring_runs_a_one_evaluation_season(tmp_path):
     """The parser options and runner that ``winglap season`` uses (winglap.cli adds them as given in
-    winglap.studies.season.study.add_arguments), on one serial evaluation; JSON-serialisable summary."""
+    winglap.studies.season.options.add_arguments), on one serial evaluation; JSON-serialisable summary."""
     import argparse
 
     from winglap.cli import _json_default
-    from winglap.studies.season.study import add_arguments, run_from_args, table
+    from winglap.studies.season.options import add_arguments
+    from winglap.studies.season.study import run_from_args, table
 
     ap = add_arguments(argparse.ArgumentParser())
     args = ap.parse_args(["--tracks", "synthetic-3100,synthetic-power", "--weights", "3,1", "--ds", "12",

@@ -3,7 +3,8 @@
 inputs (track list, weights, :class:`SeasonError`), evaluator (one track's OCP on one process),
 backends (serial, local processes, dask; pinned or dynamic placement), optimiser (the weighted
 trust-region Newton loop, its history and result), driver (:class:`Season`, :func:`season_optimum`),
-study (the ``python -m winglap.studies.season`` run and its files).
+study (the ``python -m winglap.studies.season`` run and its files), options (its command-line
+options; loads no solver).
 """
 from winglap._lazy import exports
 

@@ -27,6 +27,7 @@ import numpy as np
 from winglap.aero import DEFAULT_LAP_MODEL, get_model
 from winglap.studies.season.driver import Season
 from winglap.studies.season.inputs import SeasonError, parse_tracks
+from winglap.studies.season.options import add_arguments
 
 
 def log(msg: str) -> None:
@@ -231,27 +232,6 @@ def table(summary: dict) -> str:
     return "\n".join(rows)
 
 
-def add_arguments(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The ``season`` options (shared by ``winglap season`` and ``python -m winglap.studies.season``); no --json."""
-    ap.add_argument("--tracks", required=True, metavar="T1,T2,...",
-                    help="comma-separated bundled track names or CSV paths")
-    ap.add_argument("--weights", default=None, metavar="w1,w2,...",
-                    help="one weight >= 0 per track (normalised to sum 1; default equal)")
-    ap.add_argument("--scheduler", default=None, metavar="ADDR",
-                    help="dask.distributed scheduler address (default: local worker processes)")
-    ap.add_argument("--ds", type=float, default=2.0, help="grid step [m] (default 2.0)")
-    ap.add_argument("--aero", default=DEFAULT_LAP_MODEL)
-    ap.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPUs, <= tracks)")
-    ap.add_argument("--serial", action="store_true", help="no worker processes: the tracks one after the other")
-    ap.add_argument("--placement", choices=["dynamic", "pinned"], default=None,
-                    help="tracks to workers: any free worker, longest first (default for local processes) "
-                         "or each track on one worker (default on dask)")
-    ap.add_argument("--max-evals", type=int, default=25, help="season evaluations at most (one solve per track each)")
-    ap.add_argument("--no-single", action="store_true", help="skip the single-track optima and the cross table")
-    ap.add_argument("--out", default="season-out", metavar="DIR")
-    return ap
-
-
 def run_from_args(args) -> dict:
     return run_season(args.tracks, args.weights, args.out, ds=args.ds, model=args.aero, scheduler=args.scheduler,
                       workers=args.workers, serial=args.serial, placement=args.placement, max_evals=args.max_evals,
@@ -259,7 +239,8 @@ def run_from_args(args) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = add_arguments(argparse.ArgumentParser(description=__doc__.splitlines()[0]))
+    ap = add_arguments(argparse.ArgumentParser(prog="python -m winglap.studies.season",
+                                               description=__doc__.splitlines()[0]))
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     try:

@@ -8,7 +8,7 @@ the OCP's controls through the shooting integrator.  Prints a table, writes
 overlaid, lateral offset, running time gap) and ``gradients_<track>.png``
 (the design gradients side by side).
 
-    python studies/compare_shooting.py [--tracks synthetic-3100,synthetic-twisty] [--ds 2] [--out DIR]
+    python -m winglap.studies.shooting [--tracks synthetic-3100,synthetic-twisty] [--ds 2] [--out DIR]
 """
 from __future__ import annotations
 
@@ -19,7 +19,8 @@ from pathlib import Path
 
 
 def main(argv=None) -> dict:
-    ap = argparse.ArgumentParser(description="OCP vs forward-shooting lap: lap times, traces, gradients")
+    ap = argparse.ArgumentParser(prog="python -m winglap.studies.shooting",
+                                 description="OCP vs forward-shooting lap: lap times, traces, gradients")
     ap.add_argument("--tracks", default="synthetic-3100,synthetic-twisty,synthetic-power",
                     help="comma-separated bundled names or CSV paths")
     ap.add_argument("--ds", type=float, default=2.0, help="OCP grid step [m]")
