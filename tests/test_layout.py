@@ -314,26 +314,6 @@ def _copy_source(dest: Path) -> Path:
     return Path(shutil.copytree(ROOT, dest, ignore=ignore))
 
 
-BUILD_REQUIRES = tomllib.loads((ROOT / "pyproject.toml").read_text())["build-system"]["requires"]
-# run by the venv's python with the build requirements as arguments: prints those it lacks
-_MISSING_BUILD_REQUIREMENTS = """
-import importlib.metadata as md, re, sys
-missing = []
-for req in sys.argv[1:]:
-    name, low = re.match(r"([A-Za-z0-9_.-]+)\\s*(?:>=\\s*([0-9.]+))?", req).groups()
-    try:
-        have = md.version(name)
-    except md.PackageNotFoundError:
-        missing.append(req)
-        continue
-    num = lambda v: tuple(int(x) for x in re.findall(r"[0-9]+", v)[:3])
-    if low and num(have) < num(low):
-        missing.append(f"{req} (has {have})")
-print(", ".join(missing))
-"""
-
-
-@pytest.mark.slow
 def test_a_non_editable_install_works_outside_the_repository(tmp_path):
     """``pip install .`` into a fresh venv (the system's packages visible for the dependencies), then
     the command and the public API from a folder outside the repository."""
@@ -345,12 +325,8 @@ def test_a_non_editable_install_works_outside_the_repository(tmp_path):
         pytest.skip(f"python -m venv failed: {made.stderr.strip()[-300:]}")
     if subprocess.run([python, "-m", "pip", "--version"], capture_output=True, timeout=120).returncode != 0:
         pytest.skip("pip is not available in a new venv")
-    missing = subprocess.run([python, "-c", _MISSING_BUILD_REQUIREMENTS, *BUILD_REQUIRES], capture_output=True,
-                             text=True, timeout=120).stdout.strip()
-    if missing:
-        pytest.skip(f"a build without isolation needs {missing} in the venv")
     src = _copy_source(tmp_path / "src")
-    pip = subprocess.run([python, "-m", "pip", "install", "--no-deps", "--no-build-isolation", "-q", str(src)],
+    pip = subprocess.run([python, "-m", "pip", "install", "--no-deps", "-q", str(src)],
                          capture_output=True, text=True, timeout=900, cwd=tmp_path)
     assert pip.returncode == 0, pip.stdout + pip.stderr
     away = tmp_path / "elsewhere"
