@@ -416,11 +416,19 @@ def model_from_spec(spec: str) -> ExternalAeroModel:
         except AttributeError:
             raise ValueError(f"aero model {spec!r}: module {mod_name!r} has no attribute {name!r}") from None
 
+    def function(name, what):
+        obj = attr(name)
+        if not callable(obj):
+            raise ValueError(f"aero model {spec!r}: {mod_name}.{name} is not callable (a {type(obj).__name__}, "
+                             f"{obj!r:.60}); name {what}")
+        return obj
+
     obj = attr(parts[2])
     if isinstance(obj, ExternalAeroModel):
         if len(parts) == 4:
             raise ValueError(f"aero model {spec!r}: {parts[2]!r} is already an ExternalAeroModel; "
                              "give its Jacobian when constructing it")
         return obj
-    jac = attr(parts[3]) if len(parts) == 4 else "fd"
+    obj = function(parts[2], "a function theta -> (CLA, CDA, x_CoP) or an ExternalAeroModel")
+    jac = function(parts[3], "a function theta -> (3, n) Jacobian") if len(parts) == 4 else "fd"
     return ExternalAeroModel(obj, jac, name=spec)

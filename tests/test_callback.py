@@ -261,10 +261,22 @@ def test_external_spec_by_name_and_on_the_command_line(tmp_path, monkeypatch, ca
     assert set(d["dT_dtheta"]) == set(SP.names)
     for bad, msg in [("external:no_such_module_xyz:wing", "cannot import module"),
                      ("external:my_wing_solver:nope", "has no attribute 'nope'"),
-                     ("external:my_wing_solver", "expected external:module:function")]:
+                     ("external:my_wing_solver", "expected external:module:function"),
+                     ("external:my_wing_solver:calls", "my_wing_solver.calls is not callable (a int, 0)"),
+                     ("external:my_wing_solver:wing:calls", "my_wing_solver.calls is not callable")]:
         assert main(["aero", "--model", bad]) == 1
         err = capsys.readouterr().err
-        assert err.count("\n") == 1 and msg in err
+        assert err.count("\n") == 1 and msg in err and "Traceback" not in err
+
+
+def test_external_spec_naming_a_non_callable_is_refused_in_one_line():
+    """external:math:pi names a float: refused naming module and attribute, before any call."""
+    from winglap.aero.callback import model_from_spec
+
+    with pytest.raises(ValueError) as exc:
+        model_from_spec("external:math:pi")
+    msg = str(exc.value)
+    assert "\n" not in msg and "math.pi is not callable" in msg and "float" in msg
 
 
 # -- the trust region -------------------------------------------------------------------------
