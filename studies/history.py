@@ -23,6 +23,7 @@ import hashlib
 import json
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -149,6 +150,14 @@ def decode_dataclass(cls, d: dict, what: str):
         return cls(**{k: decode(v) for k, v in d.items()})
     except (TypeError, ValueError, KeyError, AttributeError) as exc:
         raise HistoryError(f"its {what} cannot be read ({exc})") from None
+
+
+def write_json_atomically(path: Path, obj) -> None:
+    """``path`` replaced by ``obj`` as JSON in one rename: an interruption leaves the old or the new
+    file, never half of one."""
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(obj))
+    tmp.replace(path)
 
 
 def car_checksum(car) -> str:

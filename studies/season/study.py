@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from winglap.aero import DEFAULT_LAP_MODEL, get_model
+from winglap.studies.history import write_json_atomically
 from winglap.studies.season.driver import Season
 from winglap.studies.season.inputs import SeasonError, parse_tracks
 from winglap.studies.season.options import add_arguments
@@ -57,9 +58,7 @@ def run_season(tracks, weights=None, out_dir: str | Path | None = "season-out", 
 
     def write_history(h) -> None:
         if hist_file is not None:
-            tmp = hist_file.with_suffix(".tmp")
-            tmp.write_text(json.dumps(h.to_json()))
-            tmp.replace(hist_file)
+            write_json_atomically(hist_file, h.to_json())
 
     backend = "serial" if serial else None
     if serial and scheduler is not None:

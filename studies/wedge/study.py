@@ -24,7 +24,8 @@ from winglap.ocp.car.params import default_car
 from winglap.ocp.solver.compiled import track_geometry_hash
 from winglap.ocp.solver.lap import LapOCP
 from winglap.ocp.solver.results import LapResult
-from winglap.studies.history import History, HistoryError, car_checksum, decode_dataclass, encode_dataclass
+from winglap.studies.history import (History, HistoryError, car_checksum, decode_dataclass, encode_dataclass,
+                                     write_json_atomically)
 from winglap.studies.optimise import ld_max, lap_optimal_newton
 from winglap.studies.wedge.plots import plot_design_bars, plot_history, plot_speed_difference
 from winglap.studies.wedge.results import save_wedge
@@ -80,13 +81,6 @@ def load_history(path: Path, identity: dict) -> History:
     if len(h) and h.state is None:
         raise ValueError(f"cannot resume from {path}: it has {len(h)} solves but no trust-region state")
     return h
-
-
-def write_json_atomically(path: Path, obj: dict) -> None:
-    """``path`` replaced by ``obj`` as JSON in one rename: an interruption leaves the old or the new file."""
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(obj))
-    tmp.replace(path)
 
 
 def kept_result(history: History, name: str, solve, on_new, source: Path) -> LapResult:
