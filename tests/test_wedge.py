@@ -31,7 +31,7 @@ def test_the_finding_on_synthetic_3100(wedge):
     assert w["lap_opt"]["CLA"] > w["ld_max"]["CLA"] > w["baseline"]["CLA"]
     assert w["lap_opt"]["CDA"] > w["ld_max"]["CDA"]
     assert w["lap_opt"]["L_over_D"] < w["ld_max"]["L_over_D"]
-    assert s["lap_opt"] < s["lap_ld_opt"] - 3.0  # measured: about -7 s at ds 4-8
+    assert s["lap_opt"] < s["lap_ld_opt"] - 3.0  # about -7 s at ds 4-8 (docs/studies.md)
     assert s["lap_ld_opt"] < s["lap_init"]  # the L/D-max wing also beats the baseline here
     assert s["n_solves"] <= 25 + 2
 
@@ -79,7 +79,7 @@ def test_outer_loop_and_simultaneous_nlp_agree(s3100):
 
     The simultaneous NLP minimises lap time + steering-rate regularisation jointly, the outer loop
     the lap time of the regularised trajectory; at the default weight 1e-3 the optima differ by the
-    regularisation's design dependence (2.6e-3 s measured at ds=8). With weight 1e-4 both solve
+    regularisation's design dependence (a few ms at ds=8). With weight 1e-4 both solve
     (nearly) the same problem. Criterion for a variable to count: moving it alone by 5 % of its
     range from the optimum changes the lap time by more than 1 ms (estimated from the multiplier
     gradient and the reduced Hessian at the outer optimum)."""
@@ -105,8 +105,8 @@ def test_outer_loop_and_simultaneous_nlp_agree(s3100):
 @pytest.mark.slow
 def test_the_finding_reverses_on_the_high_speed_circuit(tmp_path):
     """On synthetic-sweepers (180-500 m corners) the lap-optimal wing has less downforce and less
-    drag than the L/D-max wing (measured at ds=4: CLA 0.78 vs 2.23, CDA 0.26 vs 0.54, 3.1 s
-    faster); the L/D is still lower. Pinned so a regression is noticed."""
+    drag than the L/D-max wing, and is faster; the L/D is still lower (the numbers:
+    docs/studies.md). Pinned so a regression is noticed."""
     s = run_wedge("synthetic-sweepers", tmp_path, ds=8.0, animation=False)
     w = s["wings"]
     assert w["lap_opt"]["CLA"] < w["ld_max"]["CLA"] and w["lap_opt"]["CDA"] < w["ld_max"]["CDA"]
@@ -116,10 +116,9 @@ def test_the_finding_reverses_on_the_high_speed_circuit(tmp_path):
 
 @pytest.mark.slow
 def test_the_finding_with_the_vortex_lattice_model(tmp_path):
-    """The wedge with ``--aero vlm`` (the vortex-lattice wing). Measured at ds=2: baseline
-    53.459 s, L/D-max wing 55.902 s (L/D 18.7, CLA 0.29), lap-optimal wing 45.459 s (CLA 3.34,
-    CDA 0.95, L/D 3.5; every variable at a bound: the lattice has no stall either), 10.4 s faster
-    than the L/D-max wing. Unlike seed-incar, the L/D-max vlm wing is slower than the baseline."""
+    """The wedge with ``--aero vlm`` (the vortex-lattice wing): the lap-optimal wing has more
+    downforce and drag and a lower L/D, and is seconds faster than the L/D-max wing; unlike
+    seed-incar, the L/D-max vlm wing is slower than the baseline (the numbers: docs/studies.md)."""
     s = run_wedge("synthetic-3100", tmp_path, ds=8.0, model="vlm", animation=False)
     w = s["wings"]
     assert w["lap_opt"]["CLA"] > w["baseline"]["CLA"] > w["ld_max"]["CLA"]
