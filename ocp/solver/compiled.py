@@ -5,221 +5,51 @@
 virtual machine (through the OCP's ``make_evaluators`` hook).  The C is what
 :mod:`winglap.ocp.export_c` writes for the NLP (``winglap_lap_cs.c``): the oracle ``(x, p) ->
 (f, g)`` with its reverse derivative, and the hand-assembled ``grad_f``, ``jac_g``, ``hess_lag``
-and ``_dp`` of :mod:`winglap.ocp.nlp.derivatives`.  It is compiled with ``$CC -O2 -shared -fPIC`` (default ``gcc``),
-loaded with ``casadi.external`` and passed to ``nlpsol`` -- the oracle as the NLP, the
-derivatives as the ``grad_f``/``jac_g``/``hess_lag`` options -- so Ipopt performs the very same
-floating-point operations as the uncompiled solve (same iterates, same iteration count).
+and ``_dp`` of :mod:`winglap.ocp.nlp.derivatives`; :mod:`.library` builds it and keeps it in a
+cache.  The library is loaded with ``casadi.external`` and passed to ``nlpsol`` -- the oracle as
+the NLP, the derivatives as the ``grad_f``/``jac_g``/``hess_lag`` options -- so Ipopt performs
+the very same floating-point operations as the uncompiled solve (same iterates, same
+iteration count).
 
-``lam_p`` (the multiplier gradient) and the regularisation correction of :mod:`winglap.ocp.sensitivity`
-call the compiled ``hess_lag``, ``jac_g`` and ``_dp`` (the oracle's reverse derivative, which the
-library provides as ``adj1_winglap_lap_fg``, is what nlpsol would use for ``lam_p`` if the OCP
-left it to nlpsol).  So ``LapResult.dT_dtheta`` comes out of the same code path as for
-:class:`LapOCP`.
+``lam_p`` (the multiplier gradient) and the regularisation correction of
+:mod:`winglap.ocp.sensitivity` call the compiled ``hess_lag``, ``jac_g`` and ``_dp`` (the
+oracle's reverse derivative, which the library provides as ``adj1_winglap_lap_fg``, is what
+nlpsol would use for ``lam_p`` if the OCP left it to nlpsol).  So ``LapResult.dT_dtheta``
+comes out of the same code path as for :class:`LapOCP`.
 
-Cache: ``$WINGLAP_CACHE_DIR/compiled`` if that variable is set, else
-``~/.cache/winglap/compiled``; one directory per problem, keyed on the track geometry (hash of
-its arrays), ``ds`` and the grid, the aero model (name and the digest of its CasADi function),
-the car parameters, the NLP's scaling and regularisation, the winglap, CasADi and generator
-versions and a digest of the Python sources that define the NLP.  A cached library is reused
-without calling the compiler (the compiler's identity is recorded, not keyed).  Directories
-are written under a temporary name and renamed into place, so concurrent builds are safe.
-
-A missing or failing compiler raises :class:`~winglap.ocp.export_c.compiler.CompilerError`; with
-``fallback=True`` the OCP instead says so on stderr and keeps the uncompiled (CasADi VM) solver.
+The library is checked against its SHA-256 before it is loaded (:mod:`.library`); one that
+fails the check or does not load is rebuilt once, with a line on stderr.  A missing or failing
+compiler raises :class:`~winglap.ocp.export_c.compiler.CompilerError`; with ``fallback=True``
+the OCP instead says so on stderr and keeps the uncompiled (CasADi VM) solver.
 """
 from __future__ import annotations
 
-import hashlib
-import json
-import os
-import shutil
-import sys
-import tempfile
-import time
-from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import casadi as ca
-import numpy as np
 
 from winglap.aero import DEFAULT_LAP_MODEL, AeroModel
 from winglap.aero.registry import get_model
 
-from winglap.ocp.export_c.compiler import CompilerError, compile_shared, compiler_command
-from winglap.ocp.export_c.functions import nlp_sources
-from winglap.ocp.export_c.ports import GENERATOR_VERSION, PREFIX
 from winglap.ocp.car.params import CarParams
+from winglap.ocp.export_c.compiler import CompilerError
+from winglap.ocp.export_c.ports import PREFIX
 from winglap.ocp.solver.evaluators import Evaluators
 from winglap.ocp.solver.lap import LapOCP
-from winglap.ocp.nlp.transcription import node_function
+from winglap.ocp.solver.library import (LIB_NAME, SOURCES, LibraryInfo, build_library, default_cache_dir,
+                                        file_sha256, note, problem_facts, problem_key, track_geometry_hash)
 
-LIB_NAME = f"lib{PREFIX}_lap.so"
+__all__ = ["CompiledLapOCP", "CompiledLibraryError", "LIB_NAME", "LibraryInfo", "SOURCES", "build_library",
+           "compiled_ocp", "default_cache_dir", "loaded_evaluators", "problem_facts", "problem_key",
+           "track_geometry_hash"]
+
 ORACLE = f"{PREFIX}_lap_fg"
 # nlpsol options fed from the library (the rest of LapOCP's derivative dict is used by the gradient)
 NLPSOL_KEYS = ("grad_f", "jac_g", "hess_lag")
 
-_ROOT = Path(__file__).resolve().parents[2]
-# the Python that defines the generated C (a package: all its modules): any edit invalidates the
-# cache even without a version bump
-SOURCES = ("winglap.ocp.nlp", "winglap.ocp.car", "winglap.ocp.export_c", "winglap.ocp.solver.compiled",
-           "winglap.aero")
 
-
-def default_cache_dir() -> Path:
-    """``$WINGLAP_CACHE_DIR/compiled`` if set, else ``~/.cache/winglap/compiled``."""
-    base = os.environ.get("WINGLAP_CACHE_DIR")
-    return Path(base) / "compiled" if base else Path.home() / ".cache" / "winglap" / "compiled"
-
-
-def winglap_version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return version("winglap")
-    except Exception:  # pragma: no cover - not installed: read pyproject
-        import tomllib
-
-        try:
-            return tomllib.loads((_ROOT / "pyproject.toml").read_text())["project"]["version"]
-        except Exception:
-            return "unknown"
-
-
-def _source_files(name: str) -> list[tuple[str, Path]]:
-    """``(name, path)`` of the Python files of module or package ``name`` (a package: all its
-    modules, sorted, named by their path in the package)."""
-    import importlib.util
-
-    spec = importlib.util.find_spec(name)
-    if spec is None:
-        return []
-    if spec.submodule_search_locations:
-        return sorted((p.relative_to(d).as_posix(), p) for d in spec.submodule_search_locations
-                      for p in Path(d).rglob("*.py"))
-    return [(Path(spec.origin).name, Path(spec.origin))] if spec.origin else []
-
-
-def _sources_digest() -> str:
-    h = hashlib.sha256()
-    for name in SOURCES:
-        h.update(name.encode())
-        files = _source_files(name)
-        if not files:
-            h.update(b"<missing>")
-        for rel, p in files:
-            h.update(rel.encode())
-            h.update(p.read_bytes())
-    return h.hexdigest()
-
-
-def track_geometry_hash(track) -> str:
-    """SHA-256 of the track's geometry arrays (s, kappa, widths, line) and length; not its name."""
-    h = hashlib.sha256()
-    for a in ("s", "kappa", "w_left", "w_right", "x", "y", "psi"):
-        h.update(a.encode())
-        h.update(np.ascontiguousarray(getattr(track, a), dtype=np.float64).tobytes())
-    h.update(repr(float(track.length)).encode())
-    return h.hexdigest()
-
-
-def problem_facts(ocp: LapOCP) -> dict:
-    """Everything the generated NLP C depends on (the cache key is the hash of this)."""
-    tr = ocp.tr
-    return {
-        "track_geometry_sha256": track_geometry_hash(ocp.track),
-        "ds": float(ocp.ds),
-        "N": int(tr.N),
-        "h": float(tr.h),
-        "aero_model": ocp.model.name,
-        "aero_function_sha256": hashlib.sha256(ocp.model.casadi_function().serialize().encode()).hexdigest(),
-        "design_names": list(ocp.space.names),
-        "car": {k: float(v) for k, v in sorted(ocp.car.values.items())},
-        "node_function_sha256": hashlib.sha256(node_function(ocp.car).serialize().encode()).hexdigest(),
-        "T_ref": float(tr.T_ref),
-        "reg": [float(r) for r in tr.reg],
-        "winglap_version": winglap_version(),
-        "casadi_version": ca.__version__,
-        "generator_version": GENERATOR_VERSION,
-        "sources_sha256": _sources_digest(),
-    }
-
-
-def problem_key(facts: dict) -> str:
-    return hashlib.sha256(json.dumps(facts, sort_keys=True).encode()).hexdigest()[:24]
-
-
-@dataclass
-class LibraryInfo:
-    """Where the compiled NLP is and what building it cost."""
-
-    path: Path  # the shared library
-    key: str
-    cached: bool  # reused from the cache (no code generation, no compiler)
-    generate_s: float = 0.0  # CasADi code generation [s]
-    compile_s: float = 0.0  # C compiler [s]
-    c_bytes: int = 0  # size of the generated winglap_lap_cs.c
-    lib_bytes: int = 0
-    compiler: str = ""
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d["path"] = str(self.path)
-        return d
-
-
-def build_library(ocp: LapOCP, cache_dir: str | Path | None = None, *, force: bool = False,
-                  derivatives: dict | None = None) -> LibraryInfo:
-    """The shared library of ``ocp``'s NLP: from the cache, or generated and compiled into it.
-
-    ``derivatives``: the CasADi derivative set to generate (default: the OCP's
-    ``evaluators.casadi_derivatives``; a subclass building its evaluators passes its own)."""
-    if ocp.external:
-        raise ValueError(
-            f"compiled solve: aero model {ocp.model.name!r} is an external solver (a Python function); "
-            "the compiled NLP is for symbolic aero models (seed, seed-incar, vlm)")
-    if ocp.parameter_route:
-        raise ValueError(f"compiled solve: needs aero_route='symbolic' (the wing's expressions in the NLP); "
-                         f"got the parameter route for aero model {ocp.model.name!r}")
-    if not ocp.hand_derivatives:
-        raise ValueError(
-            f"compiled solve: needs the hand-built NLP derivatives (a symbolic aero model and a fixed "
-            f"design); got aero model {ocp.model.name!r}" + (" with free_design" if ocp.free_design else ""))
-    root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    facts = problem_facts(ocp)
-    key = problem_key(facts)
-    final = root / key
-    meta_path = final / "meta.json"
-    if not force and meta_path.is_file() and (final / LIB_NAME).is_file():
-        try:
-            meta = json.loads(meta_path.read_text())
-        except (OSError, ValueError):
-            meta = None
-        if meta and meta.get("key") == key:
-            return LibraryInfo(final / LIB_NAME, key, True, c_bytes=int(meta.get("c_bytes", 0)),
-                               lib_bytes=(final / LIB_NAME).stat().st_size, compiler=meta.get("compiler", ""))
-    root.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{key}-", dir=root))
-    try:
-        derivs = ocp.evaluators.casadi_derivatives if derivatives is None else derivatives
-        gen = nlp_sources(ocp.tr, derivs, tmp, space=ocp.space,
-                                   title=f" of {ocp.track.name} (ds {ocp.ds:g} m), aero {ocp.model.name}")
-        compile_s = compile_shared([gen["c"]], tmp / LIB_NAME)
-        info = LibraryInfo(final / LIB_NAME, key, False, gen["generate_s"], compile_s, gen["c_bytes"],
-                           (tmp / LIB_NAME).stat().st_size, " ".join(compiler_command()))
-        meta = {"key": key, "facts": facts, "track": ocp.track.name, **info.to_dict(), "written": time.time()}
-        (tmp / "meta.json").write_text(json.dumps(meta, indent=1))
-        if force and final.exists():
-            shutil.rmtree(final, ignore_errors=True)
-        try:
-            os.rename(tmp, final)
-        except OSError:  # another process finished the same build first: use theirs
-            if not (final / LIB_NAME).is_file():
-                raise
-            shutil.rmtree(tmp, ignore_errors=True)
-        return info
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+class CompiledLibraryError(RuntimeError):
+    """The compiled library does not load even after a rebuild."""
 
 
 class CompiledLapOCP(LapOCP):
@@ -250,18 +80,40 @@ class CompiledLapOCP(LapOCP):
         a fallback."""
         base = super().make_evaluators(options)
         try:
-            self.library = build_library(self, self._cache_dir, derivatives=base.casadi_derivatives)
-        except (CompilerError, ValueError) as exc:
+            ev = self._load(base)
+        except (CompilerError, ValueError, CompiledLibraryError) as exc:
             if not self._fallback:
                 raise
             self.fallback_reason = str(exc)
-            # a log line on stderr (as the CLI's progress lines), not a Python warning
-            print(f"winglap: compiled solve unavailable, using the uncompiled solver: "
-                  f"{' '.join(str(exc).split())}", file=sys.stderr, flush=True)
+            note(f"compiled solve unavailable, using the uncompiled solver: {exc}")
             return base
-        ev = loaded_evaluators(self.library.path, base)
         self.compiled = True
         return ev
+
+    def _load(self, base: Evaluators) -> Evaluators:
+        """The library's evaluators: the library from the cache (checked against its SHA-256) or
+        built; one that does not load, or that changed on disk since its check, is rebuilt
+        once."""
+        self.library = build_library(self, self._cache_dir, derivatives=base.casadi_derivatives)
+        ev, why = _try_load(self.library, base)
+        if ev is None:
+            note(f"compiled library {self.library.path}: {why}; rebuilding it")
+            self.library = build_library(self, self._cache_dir, force=True, derivatives=base.casadi_derivatives)
+            ev, why = _try_load(self.library, base)
+            if ev is None:
+                raise CompiledLibraryError(f"compiled library {self.library.path}: {why}, even after a rebuild")
+        return ev
+
+
+def _try_load(info: LibraryInfo, base: Evaluators) -> tuple[Evaluators | None, str]:
+    """The evaluators of library ``info`` if it still has its checksum and loads, else
+    ``(None, why not)``."""
+    if file_sha256(info.path) != info.lib_sha256:
+        return None, "it changed on disk after its check"
+    try:
+        return loaded_evaluators(info.path, base), ""
+    except RuntimeError as exc:
+        return None, f"it does not load ({' '.join(str(exc).split())})"
 
 
 def loaded_evaluators(lib: Path, base: Evaluators) -> Evaluators:
