@@ -26,11 +26,20 @@ fork unsafe), no Ipopt output requested, and the environment variable
 ``WINGLAP_RACE`` not ``0``.  The season's evaluators do not race (its tracks
 share the cores).
 ``IpoptSettings.race`` forces it on (``True``) or off (``False``).
+
+A worker does not outlive the process that forked it: it closes the pipe ends it does not use
+(so a send to a parent that is gone fails instead of blocking on its own read end), asks the
+kernel to kill it when the parent dies (``prctl(PR_SET_PDEATHSIG, SIGKILL)`` on Linux), checks
+its parent's pid at every Ipopt iteration as a fallback, and takes the default action of
+SIGINT and SIGTERM (a Ctrl-C at the terminal reaches the whole process group, the worker
+included, even where the parent ignores or handles those signals).
 """
 from __future__ import annotations
 
+import ctypes
 import multiprocessing as mp
 import os
+import signal
 import sys
 import threading
 import time
@@ -42,6 +51,7 @@ import casadi as ca
 STOPPED = "stopped: the other guess converged in fewer iterations"
 ENV = "WINGLAP_RACE"
 SOL_KEYS = ("x", "f", "g", "lam_x", "lam_g", "lam_p")
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 
 def usable_cores() -> int:
@@ -84,6 +94,8 @@ class Board:
         self.n = n
         self.counts = ctx.RawArray("l", n)
         self.finals = ctx.RawArray("l", n)
+        # in a worker: the pid of the process that forked it (process-local, not shared)
+        self.parent: int | None = None
 
     def reset(self) -> None:
         for i in range(self.n):
@@ -132,6 +144,8 @@ class IterationCounter(ca.Callback):
         b = self.board
         if b is None:
             return [0]
+        if b.parent is not None and os.getppid() != b.parent:  # a worker whose parent is gone
+            os._exit(1)
         b.counts[self.slot] += 1  # the first call is iteration 0
         return [1 if b.beaten(self.slot) else 0]
 
@@ -150,9 +164,27 @@ def attempt_record(info: dict, stats: dict) -> dict:
     return dict(info, status=status, iterations=int(stats.get("iter_count", 0)))
 
 
-def _worker(conn, solver, args, guess, board, slot, ok_statuses):
-    """In the forked child: solve from ``guess()``, post the outcome on the board, send
-    ``(sol, stats)`` or an error text."""
+def _tie_to_parent(parent: int, unused) -> None:
+    """In a forked worker: close the parent's pipe ends ``unused``, die with the parent (see the
+    module text) and leave at once if it is gone already."""
+    for c in unused:
+        c.close()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        except (OSError, AttributeError):  # pragma: no cover - no prctl: the pid check remains
+            pass
+    if os.getppid() != parent:
+        os._exit(1)
+
+
+def _worker(conn, unused, parent, solver, args, guess, board, slot, ok_statuses):
+    """In the forked child: tie it to ``parent``, solve from ``guess()``, post the outcome on the
+    board, send ``(sol, stats)`` or an error text."""
+    _tie_to_parent(parent, unused)
+    board.parent = parent
     try:
         sol, stats = _solve(solver, args, guess)
         ok = stats.get("return_status") in ok_statuses
@@ -186,8 +218,9 @@ def race(entries, args, board: Board, ok_statuses, poll_s: float = 0.005, stall_
         for i in range(1, len(entries)):
             solver, guess, _ = entries[i]
             recv, send = ctx.Pipe(duplex=False)
-            p = ctx.Process(target=_worker, args=(send, solver, args, guess, board, i, ok_statuses),
-                            daemon=True)
+            unused = [*conns.values(), recv]  # the parent's ends: closed in the child
+            p = ctx.Process(target=_worker, args=(send, unused, os.getpid(), solver, args, guess, board, i,
+                                                  ok_statuses), daemon=True)
             p.start()
             send.close()
             procs[i], conns[i] = p, recv
