@@ -25,6 +25,7 @@ decision variable (simultaneous design and trajectory optimisation).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import casadi as ca
@@ -55,6 +56,12 @@ BYTES_PER_NODE = 150_000
 MAX_GRID_BYTES = 8_000_000_000
 
 
+#: the smallest 1 - n kappa the lateral bounds allow: the curvilinear frame folds where a
+#: lateral offset n reaches the centre of curvature (n kappa = 1), and dt/ds is proportional to
+#: 1 - n kappa
+MIN_FRAME_FACTOR = 0.1
+
+
 def grid_nodes(length: float, ds, name: str = "the track") -> int:
     """The node count ``N = round(length / ds)`` of the uniform grid of step about ``ds`` [m] on
     a lap of ``length`` [m] (the track ``name``).
@@ -81,6 +88,43 @@ def grid_nodes(length: float, ds, name: str = "the track") -> int:
             f"(estimate), more than the {MAX_GRID_BYTES / 1e9:.3g} GB allowed: ds must be in "
             f"[{ds_min:.3g}, {ds_max:.4g}] m")
     return N
+
+
+def fold_safe_bounds(name: str, s: np.ndarray, kappa: np.ndarray, n_lo: np.ndarray,
+                     n_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lateral bounds [m] that keep ``1 - n kappa >= MIN_FRAME_FACTOR`` at every node.
+
+    On the inside of a curve (the left edge where kappa > 0, the right one where kappa < 0) a
+    bound beyond ``(1 - MIN_FRAME_FACTOR) / |kappa|`` is clipped to it, with one
+    :class:`~winglap.tracks.TrackWarning` that says where (s [m]) and by how much; where
+    nothing is left between the clipped bounds the track is refused (ValueError).  Bounds that
+    need no clipping are returned as they are."""
+    reach = 1.0 - MIN_FRAME_FACTOR
+    over_hi = (kappa > 0) & (n_hi * kappa > reach)
+    over_lo = (kappa < 0) & (n_lo * kappa > reach)
+    if not (over_hi.any() or over_lo.any()):
+        return n_lo, n_hi
+    safe_k = np.where(kappa != 0, kappa, 1.0)
+    hi = np.where(over_hi, reach / safe_k, n_hi)
+    lo = np.where(over_lo, reach / safe_k, n_lo)
+    cut = (n_hi - hi) + (lo - n_lo)
+    empty = np.flatnonzero(hi - lo <= 0.0)
+    if empty.size:
+        k = empty[0]
+        raise ValueError(
+            f"track {name} cannot be driven at s = {s[k]:.1f} m: the radius of curvature {1 / abs(kappa[k]):.3g} m "
+            f"leaves no lateral room for the car once 1 - n kappa >= {MIN_FRAME_FACTOR:g} is kept "
+            f"({empty.size} of {s.size} nodes)")
+    nodes = np.flatnonzero(cut > 0)
+    i = nodes[np.argmax(cut[nodes])]
+    from winglap.tracks import TrackWarning
+
+    warnings.warn(
+        f"track {name}: the lateral bounds reach the centre of curvature at {nodes.size} node(s) between "
+        f"s = {s[nodes[0]]:.1f} and {s[nodes[-1]]:.1f} m; clipped so that 1 - n kappa >= {MIN_FRAME_FACTOR:g}, "
+        f"by up to {cut[i]:.2f} m (at s = {s[i]:.1f} m, radius {1 / abs(kappa[i]):.3g} m)",
+        TrackWarning, stacklevel=4)
+    return lo, hi
 
 
 def node_function(car: CarParams) -> ca.Function:
@@ -186,6 +230,7 @@ def transcribe(track, ds: float, car: CarParams, model: AeroModel, *,
             f"{wl[k] + wr[k]:.2f} m, the car needs more than {2 * car.half_width:.2f} m "
             f"({narrow.size} of {N} nodes too narrow)"
         )
+    n_lo, n_hi = fold_safe_bounds(track.name, s, kappa, n_lo, n_hi)
 
     nd = len(model.space)
     Wv = ca.MX.sym("W", n_variables(N))  # node-major: the states then the controls, scaled, node by node
