@@ -23,22 +23,18 @@ y(u) are filtered by a periodic Gaussian kernel with standard deviation
 ``smoothing_m`` (default 5 m) along ``u``. Curvature, heading and arc length
 come from the exact derivatives of the filtered curve; the result is resampled
 uniformly in its own arc length. Filtering cuts corners slightly, so the
-length shrinks (``meta['length_change_m']``, < 0.35 % on the 21 reference
-circuits) and the line moves sideways by up to ``meta['max_lateral_shift_m']``
-(~2 m at the tightest hairpins). To keep the physical track edges, the widths
+length shrinks (``meta['length_change_m']``) and the line moves sideways by up
+to ``meta['max_lateral_shift_m']``. To keep the physical track edges, the widths
 are re-measured from the shifted line (edge offsets w_left + n, w_right - n,
 n = lateral offset of the input point) and filtered with the same kernel.
 
-No-spike criterion (tested on every reference circuit, recorded as
-``meta['max_abs_dkappa_ds']``, warned about when exceeded):
-``max |dkappa/ds| <= MAX_DKAPPA_DS = 0.02 1/m^2``, i.e. the curvature changes at
-most as fast as from straight to a 10-m hairpin radius within 5 m (one source
-point spacing); at ~15 m/s that is ~60 deg/s of road-wheel steering for a
-3.5-m wheelbase, the top of what a driver does. Noise and polygon corners break
-it by far (Monza with smoothing_m = 1 m: 0.11 1/m^2); the real corners of the
-reference circuits do not (worst 0.019, Shanghai's T14 hairpin, which the source
-data turns by 130 deg within ~20 m), and 0.25 m of random position noise added
-to Monza leaves it at 0.009.
+No-spike criterion (recorded as ``meta['max_abs_dkappa_ds']``, warned about
+when exceeded): ``max |dkappa/ds| <= MAX_DKAPPA_DS = 0.02 1/m^2``, i.e. the
+curvature changes at most as fast as from straight to a 10-m hairpin radius
+within 5 m (one source point spacing); at ~15 m/s that is ~60 deg/s of
+road-wheel steering for a 3.5-m wheelbase, the top of what a driver does.
+Noise and polygon corners break it, real corners do not (figures for the
+reference circuits in docs/model.md, "Tracks").
 """
 
 from __future__ import annotations
