@@ -46,12 +46,17 @@ def log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings (a track's width clipped, a design's missing keys, ...) as one line on stderr."""
+    print(f"winglap: warning: {' '.join(str(message).split())}", file=sys.stderr, flush=True)
+
+
 # -- aero ---------------------------------------------------------------
 def cmd_aero(args) -> None:
     from winglap.aero import get_model
 
     model = get_model(args.model)
-    theta = model.space.parse(args.design)
+    theta = model.space.parse(args.design, strict=args.strict)
     s = model.summary(theta)
     _emit(args, s, lambda d: (
         f"wing aero ({d['model']}): CLA = {d['CLA']:.4f} m^2, CDA = {d['CDA']:.6f} m^2, "
@@ -113,7 +118,7 @@ def cmd_solve(args) -> None:
 
     out = _writable_dir(args.out) if args.out else None  # before the solve, not after it
     model = get_model(args.aero)
-    theta = model.space.parse(args.design)
+    theta = model.space.parse(args.design, strict=args.strict)
     track = load_track(args.track)
     log(f"winglap solve: {track.name} ({track.length:.0f} m), ds = {args.ds} m, aero {model.name}")
     t0 = time.perf_counter()
@@ -180,7 +185,11 @@ def cmd_shoot(args) -> None:
     from winglap.ocp.shooting.summary import shoot_summary
 
     log(f"winglap shoot: {args.track}, JAX forward shooting (first call traces and compiles)")
-    d = shoot_summary(args.track, args.design, reference=args.reference, model=args.aero)
+    from winglap.aero import get_model
+
+    model = get_model(args.aero)
+    theta = model.space.parse(args.design, strict=args.strict)
+    d = shoot_summary(args.track, theta, reference=args.reference, model=model)
     _emit(args, d, lambda d: "\n".join(
         [f"shooting lap time {d['lap_time_s']:.3f} s (compile {d['compile_s']:.1f} s, run {d['run_s']:.2f} s)",
          "jax.grad of the shooting lap time:"]
@@ -227,6 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     def design_arg(sp):
         sp.add_argument("--design", nargs="+", default=None, metavar="D", help=DESIGN_HELP)
+        sp.add_argument("--strict", action="store_true",
+                        help="refuse a design file that leaves variables out (default: they take the "
+                             "baseline, said on stderr)")
 
     a = sub.add_parser("aero", help="wing aero (CLA, CDA, x_CoP, L/D) of a design")
     design_arg(a)
@@ -301,6 +313,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     signals.install()  # first: Ctrl-C from here on stops at once with status 130
+    import warnings
+
+    warnings.showwarning = _one_line_warning
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
