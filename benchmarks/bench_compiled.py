@@ -1,12 +1,12 @@
-"""Compiled-solve benchmark (issue 6). Prints measured medians and ratios from one run.
+"""Compiled-solve benchmark. Prints measured medians and ratios from one run.
 
 Problem: synthetic-3100 at ds = 2 m (1550 nodes), aero seed-incar, baseline design, cold starts.
 Modes, measured in interleaved rounds (so machine load hits all alike):
 
-* ``compiled``  -- :class:`ocp.compiled.CompiledLapOCP`: the NLP functions as C in a shared library;
+* ``compiled``  -- :class:`winglap.ocp.solver.compiled.CompiledLapOCP`: the NLP functions as C in a shared library;
 * ``vm``        -- the very same Function objects (oracle + hand-built grad_f/jac_g/hess_lag)
                    handed to nlpsol uncompiled, i.e. evaluated by CasADi's virtual machine;
-                   this is exactly :class:`ocp.solve.LapOCP`'s default, the fastest uncompiled
+                   this is exactly :class:`winglap.ocp.solver.lap.LapOCP`'s default, the fastest uncompiled
                    mode the product offers (``lapocp`` below is LapOCP itself, to show it);
 * ``casadi-ad`` (``--with-ad``) -- nlpsol on the MX NLP with CasADi's own derivatives, for scale.
 
@@ -20,20 +20,16 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import casadi as ca
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from winglap.ocp.solver.compiled import build_library, compiled_ocp  # noqa: E402
-from winglap.ocp.export_c.functions import nlp_cfunctions  # noqa: E402
-from winglap.ocp.solver.lap import LapOCP  # noqa: E402
-from winglap.tracks import load_track  # noqa: E402
+from winglap.ocp.export_c.functions import nlp_cfunctions
+from winglap.ocp.solver.compiled import build_library, compiled_ocp
+from winglap.ocp.solver.lap import LapOCP
+from winglap.tracks import load_track
 
 
 def code_split(c_file: Path) -> tuple[int, int]:

@@ -1,4 +1,4 @@
-"""OCP speed benchmark (issue: the lap OCP). Prints measured medians and ratios.
+"""OCP speed benchmark: the lap OCP's cold and warm solves, gradient and scaling. Prints measured medians and ratios.
 
 Wall time = building the NLP + the Ipopt solve (imports excluded), as reported
 by ``winglap solve``'s ``solve_wall_s``.
@@ -17,12 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from winglap.ocp.solver.lap import IpoptSettings, LapOCP
+from winglap.ocp.solver.race import race_possible
+from winglap.tracks import load_track
 
-from winglap.ocp.solver.race import race_possible  # noqa: E402
-from winglap.ocp.solver.lap import IpoptSettings, LapOCP  # noqa: E402
-from winglap.tracks import load_track  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 SHARED = ROOT.parent / "shared" / "tracks"
 
@@ -83,7 +82,7 @@ def main(argv=None):
     s3100 = load_track("synthetic-3100")
     racing = race_possible(None, 0)
     print(f"cold solves race their first two guesses on two cores: {'yes' if racing else 'no'} "
-          f"(ocp/race.py); each cold case is also timed in one process")
+          f"(ocp/solver/race.py); each cold case is also timed in one process")
     w_race, r, ocp = median_cold(s3100, 2.0, a.repeat)
     w_one, r1, _ = median_cold(s3100, 2.0, a.repeat, race=False)
     print(f"synthetic-3100 ds=2: cold wall median {w_race:.2f} s (target <= 5 s), lap {r.lap_time:.3f} s, "
@@ -119,7 +118,7 @@ def main(argv=None):
     if not a.skip_scaling:
         rows = []
         for ds in (4.0, 2.0, 1.0, 0.5):
-            code = (f"import sys, time, resource; sys.path.insert(0, {str(ROOT)!r});"
+            code = ("import sys, time, resource;"
                     "from winglap.ocp import LapOCP; from winglap.tracks import load_track;"
                     f"t0=time.perf_counter(); r=LapOCP(load_track('synthetic-3100'), ds={ds}).solve();"
                     # the parent's peak: VmHWM, not ru_maxrss (which keeps the RSS of this benchmark's

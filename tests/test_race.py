@@ -1,4 +1,4 @@
-"""Racing the first two cold guesses in two worker processes (ocp/race.py)."""
+"""Racing the first two cold guesses in two worker processes (ocp/solver/race.py)."""
 import json
 import os
 import subprocess

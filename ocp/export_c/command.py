@@ -42,7 +42,7 @@ def export_c(out_dir: str | Path, track="synthetic-3100", ds: float = 2.0,
 
     ``models``: the symbolic aero models whose wing aero and car node are exported (``vlm`` is
     symbolic too, but its Jacobian is ~0.5 M operations: tens of MB of C). ``track`` (a name, a
-    CSV path or a :class:`tracks.Track`; ``None`` = ``synthetic-3100``), ``ds`` and ``nlp_model``
+    CSV path or a :class:`winglap.tracks.Track`; ``None`` = ``synthetic-3100``), ``ds`` and ``nlp_model``
     choose the lap NLP; ``nlp=False`` skips it.  Building the written C needs no CasADi.
     """
     trk = None

@@ -90,6 +90,24 @@ def grid_nodes(length: float, ds, name: str = "the track") -> int:
     return N
 
 
+def lateral_bounds(track, s: np.ndarray, kappa: np.ndarray, half_width: float) -> tuple[np.ndarray, np.ndarray]:
+    """The bounds [m] of the car's lateral offset n at arc lengths ``s``: the track's half-widths
+    less the car's ``half_width`` [m], kept from the centre of curvature (:func:`fold_safe_bounds`).
+    A track narrower than the car anywhere is refused (ValueError)."""
+    wl, wr = (np.asarray(w, dtype=float) for w in track.widths_at(s))
+    n_hi = wl - half_width
+    n_lo = -(wr - half_width)
+    narrow = np.flatnonzero(n_hi - n_lo <= 0.0)
+    if narrow.size:
+        k = narrow[0]
+        raise ValueError(
+            f"track {track.name} is too narrow for the car at s = {s[k]:.1f} m: width "
+            f"{wl[k] + wr[k]:.2f} m, the car needs more than {2 * half_width:.2f} m "
+            f"({narrow.size} of {s.size} nodes too narrow)"
+        )
+    return fold_safe_bounds(track.name, s, kappa, n_lo, n_hi)
+
+
 def fold_safe_bounds(name: str, s: np.ndarray, kappa: np.ndarray, n_lo: np.ndarray,
                      n_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Lateral bounds [m] that keep ``1 - n kappa >= MIN_FRAME_FACTOR`` at every node.
@@ -123,7 +141,7 @@ def fold_safe_bounds(name: str, s: np.ndarray, kappa: np.ndarray, n_lo: np.ndarr
         f"track {name}: the lateral bounds reach the centre of curvature at {nodes.size} node(s) between "
         f"s = {s[nodes[0]]:.1f} and {s[nodes[-1]]:.1f} m; clipped so that 1 - n kappa >= {MIN_FRAME_FACTOR:g}, "
         f"by up to {cut[i]:.2f} m (at s = {s[i]:.1f} m, radius {1 / abs(kappa[i]):.3g} m)",
-        TrackWarning, stacklevel=4)
+        TrackWarning, stacklevel=5)
     return lo, hi
 
 
@@ -219,18 +237,7 @@ def transcribe(track, ds: float, car: CarParams, model: AeroModel, *,
     h = L / N
     s = np.arange(N) * h
     kappa = np.asarray(track.kappa_at(s), dtype=float)
-    wl, wr = (np.asarray(w, dtype=float) for w in track.widths_at(s))
-    n_hi = wl - car.half_width
-    n_lo = -(wr - car.half_width)
-    narrow = np.flatnonzero(n_hi - n_lo <= 0.0)
-    if narrow.size:
-        k = narrow[0]
-        raise ValueError(
-            f"track {track.name} is too narrow for the car at s = {s[k]:.1f} m: width "
-            f"{wl[k] + wr[k]:.2f} m, the car needs more than {2 * car.half_width:.2f} m "
-            f"({narrow.size} of {N} nodes too narrow)"
-        )
-    n_lo, n_hi = fold_safe_bounds(track.name, s, kappa, n_lo, n_hi)
+    n_lo, n_hi = lateral_bounds(track, s, kappa, car.half_width)
 
     nd = len(model.space)
     Wv = ca.MX.sym("W", n_variables(N))  # node-major: the states then the controls, scaled, node by node

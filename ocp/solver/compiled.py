@@ -135,7 +135,7 @@ def compiled_ocp(track, ds: float = 2.0, model: str | AeroModel = DEFAULT_LAP_MO
                  fallback: bool = False, **kw) -> CompiledLapOCP:
     """A lap OCP solved with the compiled NLP (built or reused from the cache).
 
-    ``track`` is a :class:`tracks.Track` or anything :func:`tracks.load_track` accepts.
+    ``track`` is a :class:`winglap.tracks.Track` or anything :func:`winglap.tracks.load_track` accepts.
     ``fallback=True``: if the library cannot be built (no compiler, a failing compiler, a
     non-symbolic aero model) say so on stderr and solve uncompiled instead of raising.
     """

@@ -18,13 +18,12 @@ import numpy as np
 from winglap.aero import DEFAULT_LAP_MODEL, AeroModel, get_model
 from winglap.aero.base import WING_OUTPUT_NAMES
 
-from winglap.ocp.car import vehicle
 from winglap.ocp.car.params import CarParams, default_car
 from winglap.ocp.nlp.derivatives import nlp_derivative_builder
-from winglap.ocp.car.qss import qss_lap
 from winglap.ocp.solver import evaluators
 from winglap.ocp.solver import race as _race
 from winglap.ocp.solver.evaluators import Evaluators
+from winglap.ocp.solver.guess import quasi_steady_guess
 from winglap.ocp.solver.blas import blas_threads
 from winglap.ocp.sensitivity.gradient import RegularisationSensitivity
 from winglap.ocp.solver.results import LapResult
@@ -38,7 +37,7 @@ __all__ = ["OK_STATUSES", "WARM_MUMPS", "IpoptSettings", "LapOCP", "SolveError",
 class LapOCP:
     """The minimum-time lap of one track as a parametric NLP in the design.
 
-    Parameters: ``track`` (a :class:`tracks.Track`), ``ds`` grid step [m],
+    Parameters: ``track`` (a :class:`winglap.tracks.Track`), ``ds`` grid step [m],
     ``model`` aero model name or instance, ``car`` parameters (default: the
     bundled F1-like car), ``free_design`` to make theta a decision variable.
 
@@ -147,45 +146,10 @@ class LapOCP:
 
     # -- initial guess ----------------------------------------------------
     def initial_guess(self, theta: np.ndarray, friction_margin: float = 0.9) -> np.ndarray:
-        """Quasi-steady speed on the centre line with consistent yaw rate, steer and force.
-
-        The speed profile is the forward-backward point-mass lap (with
-        downforce, drag, power, a friction margin); at every node the side
-        slip, steer and longitudinal command are then solved (Newton, on the
-        same vehicle model) so that the car is in quasi-steady equilibrium:
-        yaw rate v*kappa, no side-slip or yaw acceleration, and the
-        longitudinal acceleration of the speed profile.
-        """
-        tr, car = self.tr, self.car
+        """The scaled decision vector of the quasi-steady guess at design ``theta``
+        (:func:`.guess.quasi_steady_guess`; with ``free_design`` theta is the design block)."""
         aero = self.model.car(theta)
-        CLA, CDA, beta = float(aero.CLA), float(aero.CDA), float(aero.beta_f)
-        q = qss_lap(car, tr.s, tr.kappa, self.track.length, CLA, CDA, beta, friction_margin)
-        v, r = q.v, q.v * tr.kappa
-        y = np.vstack([np.zeros(tr.N), np.clip(car.wheelbase * tr.kappa, -car.delta_max, car.delta_max),
-                       car.mass * q.ax])  # vy, delta, Fx
-
-        def residual(y):
-            b = vehicle.body_dynamics(car, v, y[0], r, y[1], y[2], CLA, CDA, beta)
-            # body-frame balance: vx_dot - vy r = ax_target, vy_dot + vx r = v^2 kappa
-            return np.vstack([b["vx_dot"] - y[0] * r - q.ax, b["vy_dot"] + v * r - v * r, b["r_dot"]])
-
-        steps = np.array([1e-4, 1e-6, 1.0])[:, None]
-        for _ in range(12):
-            res = residual(y)
-            J = np.empty((tr.N, 3, 3))
-            for j in range(3):
-                dy = np.zeros_like(y)
-                dy[j] = steps[j]
-                J[:, :, j] = ((residual(y + dy) - res) / steps[j]).T
-            try:
-                step = np.linalg.solve(J, res.T[:, :, None])[:, :, 0].T
-            except np.linalg.LinAlgError:
-                break
-            y = y - np.clip(step, -np.array([[1.0], [0.05], [5e3]]), np.array([[1.0], [0.05], [5e3]]))
-            y[1] = np.clip(y[1], -car.delta_max, car.delta_max)
-            y[2] = np.clip(y[2], -car.brake_force_max, car.drive_force_max)
-        X = np.vstack([np.zeros(tr.N), np.zeros(tr.N), v, y[0], r])
-        U = np.vstack([y[1], y[2]])
+        X, U = quasi_steady_guess(self.tr, self.car, self.track.length, aero, friction_margin)
         z = self.space.normalise(theta) if self.free_design else None
         return self.tr.pack(X, U, z)
 
