@@ -85,6 +85,21 @@ def example_output(tmp_path_factory):
 
 
 @needs_cc
+def test_c_example_builds_with_a_relative_export_from_the_repository_root(example_output, tmp_path):
+    """``make -C examples/c EXPORT=c-out`` from the root of a checkout: EXPORT relative to where
+    make was started (a shell's PWD), not to examples/c."""
+    root = tmp_path / "checkout"
+    shutil.copytree(EXAMPLE, root / "examples" / "c")
+    export_c(root / "c-out", nlp=False)
+    proc = subprocess.run(["make", "-C", "examples/c", "EXPORT=c-out", "CFLAGS=-O2 -Wall -Werror"], cwd=root,
+                          env=dict(os.environ, PWD=str(root)), capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    run = subprocess.run([str(root / "examples" / "c" / "winglap_example")], capture_output=True, text=True,
+                         timeout=60)
+    assert run.returncode == 0 and "seed.wing_aero 0" in run.stdout
+
+
+@needs_cc
 @pytest.mark.parametrize("name", ["seed", "seed-incar"])
 def test_c_example_matches_python(example_output, name):
     o = example_output

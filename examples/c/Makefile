@@ -14,10 +14,11 @@ CFLAGS ?= -O2 -Wall -Werror
 EXPORT ?= $(CURDIR)/../../build/winglap-c
 OUT ?= $(CURDIR)
 
-# the directory make was started in: $(PWD) is the caller's (make -C does not change it)
+# the directory make was started in: $(PWD) is the caller's shell's (make -C does not change it);
+# an EXPORT that is not there is looked for next to this Makefile
 START := $(if $(PWD),$(PWD),$(CURDIR))
 absolute = $(if $(filter /%,$(1)),$(1),$(abspath $(START)/$(1)))
-EXPORT_DIR := $(call absolute,$(EXPORT))
+EXPORT_DIR := $(if $(filter /%,$(EXPORT)),$(EXPORT),$(if $(wildcard $(START)/$(EXPORT)),$(abspath $(START)/$(EXPORT)),$(abspath $(CURDIR)/$(EXPORT))))
 OUT_DIR := $(call absolute,$(OUT))
 
 all: $(OUT_DIR)/winglap_example
