@@ -1,4 +1,5 @@
-"""Solve the lap: initial guess, Ipopt, the design gradient from the multipliers.
+"""Solve the lap: cold and warm Ipopt solves of the lap NLP, the design gradient from the
+multipliers, the result.
 
 :class:`LapOCP` builds the parametric NLP once for a (track, grid, car, aero
 model) and re-solves it for any design (cold, or warm-started from a previous
@@ -20,16 +21,16 @@ from winglap.aero.base import WING_OUTPUT_NAMES
 
 from winglap.ocp.car.params import CarParams, default_car
 from winglap.ocp.nlp.derivatives import nlp_derivative_builder
-from winglap.ocp.solver import evaluators
-from winglap.ocp.solver import race as _race
-from winglap.ocp.solver.evaluators import Evaluators
-from winglap.ocp.solver.guess import quasi_steady_guess
-from winglap.ocp.solver.blas import blas_threads
-from winglap.ocp.sensitivity.gradient import RegularisationSensitivity
-from winglap.ocp.solver.results import LapResult
-from winglap.ocp.solver.settings import OK_STATUSES, WARM_MUMPS, IpoptSettings, SolveError, Warm
 from winglap.ocp.nlp.layout import design_offset
 from winglap.ocp.nlp.transcription import DEFAULT_REG, node_outputs, transcribe
+from winglap.ocp.sensitivity.gradient import RegularisationSensitivity
+from winglap.ocp.solver import evaluators
+from winglap.ocp.solver import race as _race
+from winglap.ocp.solver.blas import blas_threads
+from winglap.ocp.solver.evaluators import Evaluators
+from winglap.ocp.solver.guess import quasi_steady_guess
+from winglap.ocp.solver.results import LapResult
+from winglap.ocp.solver.settings import OK_STATUSES, WARM_MUMPS, IpoptSettings, SolveError, Warm
 
 __all__ = ["OK_STATUSES", "WARM_MUMPS", "IpoptSettings", "LapOCP", "SolveError", "Warm", "solve_lap"]
 
@@ -49,6 +50,9 @@ class LapOCP:
     solvers and the expensive ``vlm``), symbolic otherwise and always with
     ``free_design``.  Both routes give the same lap and gradient (tested).
     """
+
+    #: the name of the main Ipopt instance
+    SOLVER_NAME = "lap"
 
     def __init__(self, track, ds: float = 2.0, model: str | AeroModel = DEFAULT_LAP_MODEL,
                  car: CarParams | None = None, *, free_design: bool = False,
@@ -101,9 +105,6 @@ class LapOCP:
         self._out_fun, self._out_keys = node_outputs(self.car)
         self._last: Warm | None = None
         self.build_s = time.perf_counter() - t0
-
-    #: the name of the main Ipopt instance
-    SOLVER_NAME = "lap"
 
     def make_evaluators(self, options: dict) -> Evaluators:
         """What every Ipopt instance of this OCP and its gradient evaluate (called once by the
