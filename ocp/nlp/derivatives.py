@@ -161,11 +161,8 @@ def nlp_derivative_builder(tr: Transcription, car) -> Callable[[int], dict]:
     jac_g = A.function("nlp_jac_g", [w, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
 
     # --- Lagrangian Hessian (upper triangle) ---------------------------------
-    lam_f = ca.MX.sym("lam_f")
-    lam_g = ca.MX.sym("lam_g", n_rows(N))
-    Lg = ca.reshape(lam_g, NODE_ROWS, N)
-    lam_d = Lg[:N_STATES, :]
-    hv = mapped(f_hess)(W, K, aero_p, lam_f, lam_d + shift_right(lam_d), Lg[PATH_ROWS, :])
+    lam_f, lam_g, lam_node, mu_node = _multipliers(N)
+    hv = mapped(f_hess)(W, K, aero_p, lam_f, lam_node, mu_node)
     hrows, hcols, hvals = _hessian_blocks(N, triu, hv, tr.reg, lam_f)
     spH, permH = _ccs(n_variables(N), n_variables(N), np.concatenate(hrows), np.concatenate(hcols))
     H = ca.sparsity_cast(ca.vertcat(*hvals)[permH.tolist()], spH)
@@ -173,7 +170,7 @@ def nlp_derivative_builder(tr: Transcription, car) -> Callable[[int], dict]:
                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
     # --- parameter derivatives (for the sensitivity of the solution) ---------
     # p enters only through the car-aero values a(p): d(grad_x L)/dp = d(grad_x L)/da . da/dp
-    node_args = (W, K, aero_p, lam_f, lam_d + shift_right(lam_d), Lg[PATH_ROWS, :])
+    node_args = (W, K, aero_p, lam_f, lam_node, mu_node)
     mixed = [ca.jacobian(ca.gradient(Lk, z), aero), ca.jacobian(fs, aero), ca.jacobian(path, aero)]
     # the gradient's node function has only the mixed derivatives (the design Hessian's, below, more)
     Lk_a = ca.Function("node_Lxa", [z, kap, aero, sigma, lam, mu], mixed).expand()
@@ -233,6 +230,17 @@ def blocks_to_rows(M: np.ndarray, rows_per_node: int, N: int) -> np.ndarray:
     """(r, 3N) node-stacked blocks -> (r*N, 3) rows in node-major order (3: the car-aero values)."""
     return M.reshape(rows_per_node, N_CAR_AERO, N, order="F").transpose(2, 0, 1).reshape(
         N * rows_per_node, N_CAR_AERO)
+
+
+def _multipliers(N: int):
+    """``(lam_f, lam_g, lam_node, mu_node)``: the Lagrangian's multiplier symbols, and per node
+    (columns) the sum of the defect multipliers of intervals k and k-1 (the state derivative at
+    node k enters both defects) and the path rows' multipliers."""
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", n_rows(N))
+    Lg = ca.reshape(lam_g, NODE_ROWS, N)
+    lam_d = Lg[:N_STATES, :]
+    return lam_f, lam_g, lam_d + shift_right(lam_d), Lg[PATH_ROWS, :]
 
 
 def _objective(W, cval, cgrad, reg):
@@ -350,11 +358,8 @@ def _free_design_builder(tr: Transcription, car) -> Callable[[int], dict]:
     jac_g = A.function("nlp_jac_g", [x, p], [g, J], ["x", "p"], ["g", "jac_g_x"])
 
     # Lagrangian Hessian (upper triangle)
-    lam_f = ca.MX.sym("lam_f")
-    lam_g = ca.MX.sym("lam_g", n_rows(N))
-    Lg = ca.reshape(lam_g, NODE_ROWS, N)
-    lam_d = Lg[:N_STATES, :]
-    hv, hWZ, La, Laa = mapped(f_hess)(W, K, aero_Z, a_Z, lam_f, lam_d + shift_right(lam_d), Lg[PATH_ROWS, :])
+    lam_f, lam_g, lam_node, mu_node = _multipliers(N)
+    hv, hWZ, La, Laa = mapped(f_hess)(W, K, aero_Z, a_Z, lam_f, lam_node, mu_node)
     La_sum = ca.sum2(La)
     Laa_sum = ca.reshape(ca.sum2(ca.densify(Laa)), N_CAR_AERO, N_CAR_AERO)
     HZZ = a_Z.T @ Laa_sum @ a_Z + F_aero(Zd, La_sum)[2]
