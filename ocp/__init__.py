@@ -8,9 +8,9 @@ from winglap._lazy import exports
 
 _EXPORTS = {
     "LapOCP": ".solver.lap",
-    "IpoptSettings": ".solver.lap",
-    "SolveError": ".solver.lap",
-    "Warm": ".solver.lap",
+    "IpoptSettings": ".solver.settings",
+    "SolveError": ".solver.settings",
+    "Warm": ".solver.settings",
     "solve_lap": ".solver.lap",
     "LapResult": ".solver.results",
     "compiled_ocp": ".solver.compiled",

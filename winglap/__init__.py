@@ -25,8 +25,8 @@ def _version() -> str:
 
 _EXPORTS = {
     "LapOCP": ".ocp.solver.lap",
-    "IpoptSettings": ".ocp.solver.lap",
-    "SolveError": ".ocp.solver.lap",
+    "IpoptSettings": ".ocp.solver.settings",
+    "SolveError": ".ocp.solver.settings",
     "solve_lap": ".ocp.solver.lap",
     "LapResult": ".ocp.solver.results",
     "CarParams": ".ocp.car.params",
