@@ -303,6 +303,7 @@ def test_complex_step_jacobian_is_the_casadi_ad_jacobian(model, fun):
     assert model.jacobian(BASE) is not model.jacobian(BASE)  # the cache hands out copies
 
 
+@pytest.mark.slow  # about 25 s: two vlm laps
 def test_vlm_lap_on_both_aero_routes(model):
     """``--aero vlm`` solves a fixed design on the parameter route (the wing values as NLP
     parameters); the symbolic route (the lattice's expressions in the NLP) gives the same lap,

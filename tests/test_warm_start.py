@@ -83,6 +83,7 @@ def test_warm_start_from_the_tangent_equals_a_cold_solve(s3100):
     assert far.lap_time == pytest.approx(c.lap_time, abs=1e-6)
 
 
+@pytest.mark.slow  # about 80 s: a warm start that wanders for its whole iteration budget
 def test_a_wandering_warm_start_falls_back_to_a_cold_solve(s3100):
     ocp = LapOCP(s3100, ds=4.0, ipopt=IpoptSettings(warm_fallback_after=2, race=False))
     r0 = ocp.solve()
