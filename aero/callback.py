@@ -60,11 +60,11 @@ from typing import Callable, Mapping
 import casadi as ca
 import numpy as np
 
-from .design import REAR_WING, DesignSpace
+from .base import WING_OUTPUT_NAMES as OUTPUT_NAMES
 from .base import AeroModel
+from .design import REAR_WING, DesignSpace
 from .surrogate import WingAero
 
-OUTPUT_NAMES = ("CLA", "CDA", "x_CoP")
 
 class ExternalAeroError(ValueError):
     """The wrapped solver returned something unusable (wrong shape, NaN/inf) or failed."""
