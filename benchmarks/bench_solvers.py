@@ -1,0 +1,193 @@
+"""Solver benchmark: the cold lap solve with other linear solvers, orderings, barrier settings
+and the structure-exploiting fatrop. Prints medians and ratios to today's default.
+
+Every candidate starts from the same quasi-steady guess (friction margin 0.9) in one process,
+without racing or restarts. Per candidate and track: wall time of the solver call, iterations,
+lap time, the time spent in the NLP's function evaluations (CasADi's ``t_wall_nlp_*``) and the
+rest (the solver itself: the KKT factorisations and solves, the line search), per iteration.
+The Ipopt candidates evaluate the hand-built derivatives of :class:`LapOCP`; fatrop evaluates
+CasADi's derivatives of the SX-expanded stage-wise NLP (:mod:`winglap.ocp.solver.stagewise`), so
+compare its solver time, not its evaluation time. Results: docs/solver_candidates.md.
+
+    python benchmarks/bench_solvers.py [--tracks synthetic-3100:2,Catalunya:2.5,Monza:2.5]
+        [--repeat 1] [--candidates default,amd,...] [--fatrop-max-nodes 2000]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+# SPRAL wants OpenMP cancellation and bound threads; set before any OpenMP runtime starts
+os.environ.setdefault("OMP_CANCELLATION", "TRUE")
+os.environ.setdefault("OMP_PROC_BIND", "TRUE")
+
+import numpy as np  # noqa: E402
+
+from winglap.ocp.nlp.transcription import node_function  # noqa: E402
+from winglap.ocp.solver import stagewise  # noqa: E402
+from winglap.ocp.solver.blas import blas_threads  # noqa: E402
+from winglap.ocp.solver.lap import WARM_MUMPS, IpoptSettings, LapOCP  # noqa: E402
+from winglap.tracks import load_track  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "tracks"
+DEFAULT_TRACKS = "synthetic-3100:2,Catalunya:2.5,Monza:2.5"
+
+#: the Ipopt candidates: name -> (what it is, the Ipopt options over today's)
+IPOPT_CANDIDATES = {
+    "default": ("Ipopt + MUMPS, today's options (ordering chosen by MUMPS)", {}),
+    "amd": ("MUMPS ordering AMD (ICNTL(7) = 0)", {"mumps_pivot_order": 0}),
+    "pord": ("MUMPS ordering PORD (ICNTL(7) = 4)", {"mumps_pivot_order": 4}),
+    "metis": ("MUMPS ordering METIS (ICNTL(7) = 5)", {"mumps_pivot_order": 5}),
+    "qamd": ("MUMPS ordering QAMD (ICNTL(7) = 6)", {"mumps_pivot_order": 6}),
+    "warm-mumps": ("MUMPS: AMD, no permutation, no scaling (the warm solves' WARM_MUMPS)", dict(WARM_MUMPS)),
+    "no-scaling": ("MUMPS without its scaling (mumps_scaling 0)", {"mumps_scaling": 0}),
+    "spral": ("Ipopt + SPRAL", {"linear_solver": "spral"}),
+    "loqo": ("adaptive barrier with the LOQO oracle (no extra probing solves)", {"mu_oracle": "loqo"}),
+    "probing": ("adaptive barrier with the probing oracle", {"mu_oracle": "probing"}),
+    "monotone": ("monotone (Fiacco-McCormick) barrier", {"mu_strategy": "monotone"}),
+}
+FATROP = {
+    "fatrop": ("fatrop (Riccati recursion) on the stage-wise NLP", {}),
+    "ipopt-stagewise": ("Ipopt + MUMPS on the same stage-wise NLP (reference for fatrop)", {}),
+}
+DEFAULT_CANDIDATES = "default,amd,metis,warm-mumps,spral,loqo,monotone,fatrop"
+
+
+def parse_tracks(spec: str) -> list[tuple[str, float]]:
+    """``name:ds,name:ds`` -> [(name, ds)]."""
+    out = []
+    for item in spec.split(","):
+        name, ds = item.split(":")
+        out.append((name, float(ds)))
+    return out
+
+
+def open_track(name: str):
+    """A bundled synthetic circuit by name, or a CSV of the shared track folder."""
+    path = SHARED / f"{name}.csv"
+    return load_track(path if path.exists() else name)
+
+
+def lap_time(ocp: LapOCP, w: np.ndarray, theta: np.ndarray) -> float:
+    """The trapezoidal lap time [s] of the lap-NLP decision vector ``w`` at design ``theta``."""
+    X, U, _ = ocp.tr.unpack(w)
+    aero = ocp.model.car(theta)
+    a3 = [float(aero.CLA), float(aero.CDA), float(aero.beta_f)]
+    _, _, dt = node_function(ocp.car).map(ocp.tr.N)(X, U, ocp.tr.kappa[None, :], a3)
+    return float(ocp.tr.h * np.sum(np.array(dt)))
+
+
+def eval_time(stats: dict) -> float:
+    """Wall time [s] of the NLP's function evaluations in a solve."""
+    return sum(v for k, v in stats.items() if k.startswith("t_wall_nlp") or k == "t_wall_callback_fun")
+
+
+def record(wall: float, stats: dict, lap: float) -> dict:
+    it = int(stats.get("iter_count", 0))
+    ev = eval_time(stats)
+    return {"wall": wall, "iter": it, "lap": lap, "eval": ev, "solver": wall - ev,
+            "per_it": (wall - ev) / max(it, 1), "status": str(stats.get("return_status"))}
+
+
+def run_ipopt(track, ds: float, options: dict) -> dict:
+    """One cold Ipopt solve of the lap NLP with ``options`` over today's."""
+    ocp = LapOCP(track, ds, ipopt=IpoptSettings(race=False, restart_after=0, extra=options))
+    theta = ocp.space.baseline
+    p = ocp.model.outputs(theta) if ocp.parameter_route else theta
+    x0 = ocp.initial_guess(theta)
+    args = dict(x0=x0, p=p, lbx=ocp.tr.lbx, ubx=ocp.tr.ubx, lbg=ocp.tr.lbg, ubg=ocp.tr.ubg)
+    with blas_threads(1):
+        t0 = time.perf_counter()
+        sol = ocp.solver(**args)
+        wall = time.perf_counter() - t0
+    stats = dict(ocp.solver.stats())
+    return record(wall, stats, lap_time(ocp, np.array(sol["x"]).ravel(), theta))
+
+
+def run_stagewise(track, ds: float, which: str) -> dict:
+    """One cold solve of the stage-wise NLP by fatrop or by Ipopt (build time excluded)."""
+    ocp = LapOCP(track, ds, ipopt=IpoptSettings(race=False, restart_after=0))
+    theta = ocp.space.baseline
+    p = ocp.model.outputs(theta) if ocp.parameter_route else theta
+    sw = stagewise.stagewise_nlp(ocp.tr, ocp.car)
+    tb = time.perf_counter()
+    solver = stagewise.fatrop_solver(sw) if which == "fatrop" else stagewise.ipopt_solver(sw, ocp.ipopt.options())
+    build = time.perf_counter() - tb
+    with blas_threads(1):
+        w, stats, wall = stagewise.solve(solver, sw, ocp.initial_guess(theta), p)
+    out = record(wall, stats, lap_time(ocp, w, theta))
+    out["build"] = build
+    return out
+
+
+def run(track, ds: float, name: str) -> dict:
+    if name in FATROP:
+        return run_stagewise(track, ds, name)
+    return run_ipopt(track, ds, IPOPT_CANDIDATES[name][1])
+
+
+def median_of(runs: list[dict]) -> dict:
+    m = {k: statistics.median(r[k] for r in runs) for k in ("wall", "iter", "eval", "solver", "per_it")}
+    m.update(lap=runs[-1]["lap"], status=runs[-1]["status"], n=len(runs))
+    return m
+
+
+def print_table(track_name: str, ds: float, rows: dict) -> None:
+    base = rows.get("default")
+    print(f"\n{track_name} ds {ds:g} (medians of {next(iter(rows.values()))['n']} run(s))")
+    print(f"{'candidate':16s} {'wall s':>8s} {'x dflt':>7s} {'iter':>5s} {'eval s':>7s} "
+          f"{'solver s':>8s} {'ms/it':>7s} {'x dflt':>7s} {'lap s':>12s} {'dT vs dflt':>11s}  status")
+    for name, m in rows.items():
+        if "error" in m:
+            print(f"{name:16s} error: {m['error']}")
+            continue
+        rw = m["wall"] / base["wall"] if base else float("nan")
+        rp = m["per_it"] / base["per_it"] if base else float("nan")
+        dT = m["lap"] - base["lap"] if base else float("nan")
+        print(f"{name:16s} {m['wall']:8.2f} {rw:7.2f} {m['iter']:5.0f} {m['eval']:7.2f} {m['solver']:8.2f} "
+              f"{1e3 * m['per_it']:7.1f} {rp:7.2f} {m['lap']:12.6f} {dT:11.2e}  {m['status']}")
+    sys.stdout.flush()
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tracks", default=DEFAULT_TRACKS, help="name:ds,... (default %(default)s)")
+    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--candidates", default=DEFAULT_CANDIDATES,
+                    help=f"comma-separated, of {', '.join([*IPOPT_CANDIDATES, *FATROP])}")
+    ap.add_argument("--fatrop-max-nodes", type=int, default=2000,
+                    help="skip the stage-wise candidates on grids with more nodes (their SX build is slow)")
+    a = ap.parse_args(argv)
+    names = a.candidates.split(",")
+    for n in names:
+        if n not in IPOPT_CANDIDATES and n not in FATROP:
+            ap.error(f"unknown candidate {n!r}")
+    for track_name, ds in parse_tracks(a.tracks):
+        track = open_track(track_name)
+        rows = {}
+        for name in names:
+            runs = []
+            for _ in range(a.repeat):
+                try:
+                    if name in FATROP and round(track.length / ds) > a.fatrop_max_nodes:
+                        raise RuntimeError(f"skipped: more than {a.fatrop_max_nodes} nodes")
+                    r = run(track, ds, name)
+                except Exception as e:  # a candidate that cannot run is reported, not fatal
+                    rows[name] = {"error": f"{type(e).__name__}: {str(e).splitlines()[0][:200]}"}
+                    break
+                runs.append(r)
+                print(f"  {track_name} {name}: {r['wall']:.2f} s, {r['iter']} it, solver {r['solver']:.2f} s, "
+                      f"lap {r['lap']:.6f} s, {r['status']}" + (f", build {r['build']:.1f} s" if "build" in r else ""),
+                      flush=True)
+            if runs:
+                rows[name] = median_of(runs)
+        print_table(track_name, ds, rows)
+
+
+if __name__ == "__main__":
+    main()
