@@ -84,3 +84,20 @@ def test_ctrl_c_during_start_up_prints_no_traceback(delay):
     assert proc.returncode == 130, err
     assert "Traceback" not in err
     assert "winglap: interrupted" in err
+
+
+def test_ctrl_c_during_a_wedge_keeps_every_finished_solve(tmp_path):
+    """The wedge's history holds each solve finished before Ctrl-C, is whole JSON, and no
+    temporary file is left beside it (resuming from it is tested in test_wedge.py)."""
+    import json
+
+    out = tmp_path / "w"
+    proc = _start("wedge", "--track", "synthetic-3100", "--ds", "8", "--no-animation", "--out", str(out))
+    _wait_for(proc, "solve   2:", timeout=300)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "winglap: interrupted" in err and "Traceback" not in err
+    history = json.loads((out / "history.json").read_text())
+    assert len(history["lap"]) >= 2 and len(history["design"]) == len(history["lap"])
+    assert not [p.name for p in out.iterdir() if p.name not in ("history.json",)], list(out.iterdir())
