@@ -123,6 +123,7 @@ def _row(a: Any, i: int) -> Any:
 
 
 def _n_cases(rows: Sequence[Any]) -> int:
+    """The number of cases N of rows that are scalars or N-vectors."""
     sizes = {int(r.numel()) if xp.backend(r) == "casadi" else int(np.size(r)) for r in rows}
     sizes.discard(1)
     if len(sizes) > 1:
@@ -131,6 +132,7 @@ def _n_cases(rows: Sequence[Any]) -> int:
 
 
 def _casadi_row(r: Any, n: int) -> Any:
+    """A scalar or N-vector as a CasADi 1 x n row."""
     r = r if xp.backend(r) == "casadi" else ca.DM(np.reshape(np.asarray(r, dtype=np.float64), (1, -1)))
     r = ca.reshape(r, 1, r.numel())
     return ca.repmat(r, 1, n) if r.numel() == 1 and n > 1 else r
@@ -138,7 +140,7 @@ def _casadi_row(r: Any, n: int) -> Any:
 
 def _stack(rows: Sequence[Any]) -> Any:
     """The rows (scalars or N-vectors) broadcast to N cases and stacked: (len(rows), N)."""
-    n = _n_cases([r for r in rows if not isinstance(r, (int, float))])
+    n = _n_cases(rows)
     be = xp.backend(*rows)
     if be == "casadi":
         return ca.vertcat(*[_casadi_row(r, n) for r in rows])
