@@ -10,7 +10,7 @@ CasADi's derivatives of the SX-expanded stage-wise NLP (:mod:`winglap.ocp.solver
 compare its solver time, not its evaluation time. Results: docs/solver_candidates.md.
 
     python benchmarks/bench_solvers.py [--tracks synthetic-3100:2,Catalunya:2.5,Monza:2.5]
-        [--repeat 1] [--candidates default,amd,...] [--fatrop-max-nodes 2000]
+        [--repeat 1] [--candidates default,amd,...] [--max-iter 500] [--fatrop-max-nodes 2000]
 """
 from __future__ import annotations
 
@@ -82,57 +82,67 @@ def lap_time(ocp: LapOCP, w: np.ndarray, theta: np.ndarray) -> float:
     return float(ocp.tr.h * np.sum(np.array(dt)))
 
 
-def eval_time(stats: dict) -> float:
-    """Wall time [s] of the NLP's function evaluations in a solve."""
-    return sum(v for k, v in stats.items() if k.startswith("t_wall_nlp") or k == "t_wall_callback_fun")
+def eval_time(stats: dict, kind: str = "wall") -> float:
+    """Time [s] of the NLP's function evaluations in a solve: ``kind`` "wall", or "proc" (the
+    process's CPU time, all threads)."""
+    return sum(v for k, v in stats.items()
+               if k.startswith(f"t_{kind}_nlp") or k == f"t_{kind}_callback_fun")
 
 
-def record(wall: float, stats: dict, lap: float) -> dict:
+def record(wall: float, cpu: float, stats: dict, lap: float) -> dict:
+    """One solve's figures from its wall and CPU time [s], the solver's statistics and the lap
+    time [s]. On a loaded machine the CPU time of the solver (the process's CPU time less the
+    evaluations') is the steadier measure."""
     it = int(stats.get("iter_count", 0))
     ev = eval_time(stats)
+    solver_cpu = cpu - eval_time(stats, "proc")
     return {"wall": wall, "iter": it, "lap": lap, "eval": ev, "solver": wall - ev,
-            "per_it": (wall - ev) / max(it, 1), "status": str(stats.get("return_status"))}
+            "per_it": (wall - ev) / max(it, 1), "solver_cpu": solver_cpu,
+            "cpu_per_it": solver_cpu / max(it, 1), "status": str(stats.get("return_status"))}
 
 
-def run_ipopt(track, ds: float, options: dict) -> dict:
+def run_ipopt(track, ds: float, options: dict, max_iter: int) -> dict:
     """One cold Ipopt solve of the lap NLP with ``options`` over today's."""
-    ocp = LapOCP(track, ds, ipopt=IpoptSettings(race=False, restart_after=0, extra=options))
+    ocp = LapOCP(track, ds, ipopt=IpoptSettings(race=False, restart_after=0, max_iter=max_iter, extra=options))
     theta = ocp.space.baseline
     p = ocp.model.outputs(theta) if ocp.parameter_route else theta
     x0 = ocp.initial_guess(theta)
     args = dict(x0=x0, p=p, lbx=ocp.tr.lbx, ubx=ocp.tr.ubx, lbg=ocp.tr.lbg, ubg=ocp.tr.ubg)
     with blas_threads(1):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sol = ocp.solver(**args)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     stats = dict(ocp.solver.stats())
-    return record(wall, stats, lap_time(ocp, np.array(sol["x"]).ravel(), theta))
+    return record(wall, cpu, stats, lap_time(ocp, np.array(sol["x"]).ravel(), theta))
 
 
-def run_stagewise(track, ds: float, which: str) -> dict:
+def run_stagewise(track, ds: float, which: str, max_iter: int) -> dict:
     """One cold solve of the stage-wise NLP by fatrop or by Ipopt (build time excluded)."""
-    ocp = LapOCP(track, ds, ipopt=IpoptSettings(race=False, restart_after=0))
+    ocp = LapOCP(track, ds, ipopt=IpoptSettings(race=False, restart_after=0, max_iter=max_iter))
     theta = ocp.space.baseline
     p = ocp.model.outputs(theta) if ocp.parameter_route else theta
     sw = stagewise.stagewise_nlp(ocp.tr, ocp.car)
     tb = time.perf_counter()
-    solver = stagewise.fatrop_solver(sw) if which == "fatrop" else stagewise.ipopt_solver(sw, ocp.ipopt.options())
+    solver = stagewise.fatrop_solver(sw, max_iter=max_iter) if which == "fatrop" else stagewise.ipopt_solver(sw, ocp.ipopt.options())
     build = time.perf_counter() - tb
     with blas_threads(1):
+        c0 = time.process_time()
         w, stats, wall = stagewise.solve(solver, sw, ocp.initial_guess(theta), p)
-    out = record(wall, stats, lap_time(ocp, w, theta))
+        cpu = time.process_time() - c0
+    out = record(wall, cpu, stats, lap_time(ocp, w, theta))
     out["build"] = build
     return out
 
 
-def run(track, ds: float, name: str) -> dict:
+def run(track, ds: float, name: str, max_iter: int) -> dict:
     if name in FATROP:
-        return run_stagewise(track, ds, name)
-    return run_ipopt(track, ds, IPOPT_CANDIDATES[name][1])
+        return run_stagewise(track, ds, name, max_iter)
+    return run_ipopt(track, ds, IPOPT_CANDIDATES[name][1], max_iter)
 
 
 def median_of(runs: list[dict]) -> dict:
-    m = {k: statistics.median(r[k] for r in runs) for k in ("wall", "iter", "eval", "solver", "per_it")}
+    m = {k: statistics.median(r[k] for r in runs) for k in ("wall", "iter", "eval", "solver", "per_it",
+                                                         "solver_cpu", "cpu_per_it")}
     m.update(lap=runs[-1]["lap"], status=runs[-1]["status"], n=len(runs))
     return m
 
@@ -141,16 +151,18 @@ def print_table(track_name: str, ds: float, rows: dict) -> None:
     base = rows.get("default")
     print(f"\n{track_name} ds {ds:g} (medians of {next(iter(rows.values()))['n']} run(s))")
     print(f"{'candidate':16s} {'wall s':>8s} {'x dflt':>7s} {'iter':>5s} {'eval s':>7s} "
-          f"{'solver s':>8s} {'ms/it':>7s} {'x dflt':>7s} {'lap s':>12s} {'dT vs dflt':>11s}  status")
+          f"{'solver s':>8s} {'ms/it':>7s} {'x dflt':>7s} {'cpu ms/it':>9s} {'x dflt':>7s} {'lap s':>12s} "
+          f"{'dT vs dflt':>11s}  status")
     for name, m in rows.items():
         if "error" in m:
             print(f"{name:16s} error: {m['error']}")
             continue
         rw = m["wall"] / base["wall"] if base else float("nan")
         rp = m["per_it"] / base["per_it"] if base else float("nan")
+        rc = m["cpu_per_it"] / base["cpu_per_it"] if base else float("nan")
         dT = m["lap"] - base["lap"] if base else float("nan")
         print(f"{name:16s} {m['wall']:8.2f} {rw:7.2f} {m['iter']:5.0f} {m['eval']:7.2f} {m['solver']:8.2f} "
-              f"{1e3 * m['per_it']:7.1f} {rp:7.2f} {m['lap']:12.6f} {dT:11.2e}  {m['status']}")
+              f"{1e3 * m['per_it']:7.1f} {rp:7.2f} {1e3 * m['cpu_per_it']:9.1f} {rc:7.2f} {m['lap']:12.6f} {dT:11.2e}  {m['status']}")
     sys.stdout.flush()
 
 
@@ -160,6 +172,8 @@ def main(argv=None) -> None:
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--candidates", default=DEFAULT_CANDIDATES,
                     help=f"comma-separated, of {', '.join([*IPOPT_CANDIDATES, *FATROP])}")
+    ap.add_argument("--max-iter", type=int, default=500,
+                    help="iteration cap of every candidate (today's cold solve restarts after 300)")
     ap.add_argument("--fatrop-max-nodes", type=int, default=2000,
                     help="skip the stage-wise candidates on grids with more nodes (their SX build is slow)")
     a = ap.parse_args(argv)
@@ -176,12 +190,13 @@ def main(argv=None) -> None:
                 try:
                     if name in FATROP and round(track.length / ds) > a.fatrop_max_nodes:
                         raise RuntimeError(f"skipped: more than {a.fatrop_max_nodes} nodes")
-                    r = run(track, ds, name)
+                    r = run(track, ds, name, a.max_iter)
                 except Exception as e:  # a candidate that cannot run is reported, not fatal
                     rows[name] = {"error": f"{type(e).__name__}: {str(e).splitlines()[0][:200]}"}
                     break
                 runs.append(r)
-                print(f"  {track_name} {name}: {r['wall']:.2f} s, {r['iter']} it, solver {r['solver']:.2f} s, "
+                print(f"  {track_name} {name}: {r['wall']:.2f} s, {r['iter']} it, solver {r['solver']:.2f} s "
+                      f"(cpu {r['solver_cpu']:.2f} s), "
                       f"lap {r['lap']:.6f} s, {r['status']}" + (f", build {r['build']:.1f} s" if "build" in r else ""),
                       flush=True)
             if runs:
