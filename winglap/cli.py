@@ -182,18 +182,20 @@ def cmd_wedge(args) -> None:
 
 # -- shoot ----------------------------------------------------------------
 def cmd_shoot(args) -> None:
-    from winglap.ocp.shooting.summary import shoot_summary
-
-    log(f"winglap shoot: {args.track}, JAX forward shooting (first call traces and compiles)")
     from winglap.aero import get_model
+    from winglap.ocp.shooting.summary import shoot_summary
 
     model = get_model(args.aero)
     theta = model.space.parse(args.design, strict=args.strict)
+    log(f"winglap shoot: {args.track}, JAX forward shooting, the driver on the {args.reference} line "
+        "(the first call traces and compiles)")
     d = shoot_summary(args.track, theta, reference=args.reference, model=model)
+    units = dict(zip(model.space.names, model.space.units))
     _emit(args, d, lambda d: "\n".join(
-        [f"shooting lap time {d['lap_time_s']:.3f} s (compile {d['compile_s']:.1f} s, run {d['run_s']:.2f} s)",
+        [f"shooting lap time {d['lap_time_s']:.3f} s, the driver following the {args.reference} line "
+         f"(compile {d['compile_s']:.1f} s, run {d['run_s']:.2f} s)",
          "jax.grad of the shooting lap time:"]
-        + [f"  {k:28s} {v:+.6f} s/unit" for k, v in d["dT_dtheta"].items()]))
+        + [f"  {k:28s} {v:+.6f} s/{units.get(k, 'unit')}" for k, v in d["dT_dtheta"].items()]))
 
 
 # -- season ---------------------------------------------------------------
