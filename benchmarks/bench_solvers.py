@@ -10,7 +10,7 @@ CasADi's derivatives of the SX-expanded stage-wise NLP (:mod:`winglap.ocp.solver
 compare its solver time, not its evaluation time. Results: docs/solver_candidates.md.
 
     python benchmarks/bench_solvers.py [--tracks synthetic-3100:2,Catalunya:2.5,Monza:2.5]
-        [--repeat 1] [--candidates default,amd,...] [--max-iter 500] [--fatrop-max-nodes 2000]
+        [--repeat 1] [--candidates default,amd,...|all] [--max-iter 500] [--fatrop-max-nodes 3000]
 """
 from __future__ import annotations
 
@@ -55,7 +55,8 @@ FATROP = {
     "fatrop": ("fatrop (Riccati recursion) on the stage-wise NLP", {}),
     "ipopt-stagewise": ("Ipopt + MUMPS on the same stage-wise NLP (reference for fatrop)", {}),
 }
-DEFAULT_CANDIDATES = "default,amd,metis,warm-mumps,spral,loqo,monotone,fatrop"
+DEFAULT_CANDIDATES = "default,warm-mumps,monotone,fatrop"
+ALL_CANDIDATES = ",".join([*IPOPT_CANDIDATES, *FATROP])
 
 
 def parse_tracks(spec: str) -> list[tuple[str, float]]:
@@ -171,13 +172,13 @@ def main(argv=None) -> None:
     ap.add_argument("--tracks", default=DEFAULT_TRACKS, help="name:ds,... (default %(default)s)")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--candidates", default=DEFAULT_CANDIDATES,
-                    help=f"comma-separated, of {', '.join([*IPOPT_CANDIDATES, *FATROP])}")
+                    help=f"comma-separated, of {ALL_CANDIDATES}, or 'all' (default %(default)s)")
     ap.add_argument("--max-iter", type=int, default=500,
                     help="iteration cap of every candidate (today's cold solve restarts after 300)")
-    ap.add_argument("--fatrop-max-nodes", type=int, default=2000,
+    ap.add_argument("--fatrop-max-nodes", type=int, default=3000,
                     help="skip the stage-wise candidates on grids with more nodes (their SX build is slow)")
     a = ap.parse_args(argv)
-    names = a.candidates.split(",")
+    names = (ALL_CANDIDATES if a.candidates == "all" else a.candidates).split(",")
     for n in names:
         if n not in IPOPT_CANDIDATES and n not in FATROP:
             ap.error(f"unknown candidate {n!r}")
