@@ -99,7 +99,15 @@ def record(wall: float, cpu: float, stats: dict, lap: float) -> dict:
     solver_cpu = cpu - eval_time(stats, "proc")
     return {"wall": wall, "iter": it, "lap": lap, "eval": ev, "solver": wall - ev,
             "per_it": (wall - ev) / max(it, 1), "solver_cpu": solver_cpu,
-            "cpu_per_it": solver_cpu / max(it, 1), "status": str(stats.get("return_status"))}
+            "cpu_per_it": solver_cpu / max(it, 1), "status": status_of(stats)}
+
+
+def status_of(stats: dict) -> str:
+    """Ipopt's return status, or for fatrop (an integer flag) whether CasADi counts it a success."""
+    status = stats.get("return_status")
+    if isinstance(status, str):
+        return status
+    return f"{'success' if stats.get('success') else 'failed'} (fatrop flag {status})"
 
 
 def run_ipopt(track, ds: float, options: dict, max_iter: int) -> dict:
