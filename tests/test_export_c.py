@@ -1,4 +1,4 @@
-"""Issue 6: the C export (aero, dynamics, lap NLP), the C example, the compiled solve, bad compilers."""
+"""The C export (aero, dynamics, lap NLP), the C example, the compiled solve, bad compilers."""
 from __future__ import annotations
 
 import os
