@@ -236,3 +236,13 @@ def test_out_of_bounds_value_prints_enough_digits_to_differ_from_the_bound():
     assert "chord = 0.21999999999 m" in str(exc.value)
     with pytest.raises(DesignError, match=r"chord = 0\.5 m is outside its bounds \[0\.22, 0\.4\]"):
         SP.parse("chord=0.5")
+
+
+def test_the_command_lines_model_names_are_the_registrys_built_in_models():
+    """``aero/defaults.py`` names the models for the CLI's help without importing CasADi; they must
+    be the registry's built-in models, in its order, and the default one of them."""
+    from winglap.aero.defaults import DEFAULT_LAP_MODEL, MODEL_NAMES
+    from winglap.aero.registry import model_names
+
+    assert tuple(model_names())[:len(MODEL_NAMES)] == MODEL_NAMES
+    assert DEFAULT_LAP_MODEL in MODEL_NAMES
