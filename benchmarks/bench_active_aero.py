@@ -2,12 +2,14 @@
 track and grid.  Prints measured medians, their ratio and the lap-time and top-speed gains.
 
 Wall time = building the NLP + the Ipopt solve (+ the design gradient, which both compute),
-imports excluded, as ``solve_wall_s`` + ``build_wall_s`` report them.  The fixed-wing lap is
-timed as ``winglap solve`` runs it (its first two cold guesses raced on two cores when a core
-is free) and in one process, and so is the active lap, whose cold start is that fixed-wing lap
-followed by the active one warm-started from it (``ActiveLapOCP(cold="two-phase")``, the
-default); the ratios compare like with like.  The direct cold start of the active NLP from the
-quasi-steady guess (``cold="direct"``) is timed once, for its iterations and its lap.
+imports excluded, as ``solve_wall_s`` + ``build_wall_s`` report them.  Each lap is timed as
+``winglap solve`` runs it (its first two cold guesses raced on two cores when a core is free)
+and in one process.  The active lap's cold start is the default direct one, the active NLP from
+the quasi-steady guess (``ActiveLapOCP(cold="direct")``); the fixed lap of the same local optimum
+that ``winglap solve --active-aero`` reports beside it (``solve(fixed=True)``: the flap held
+closed, warm-started from the active lap) is timed on top, and so is the two-phase start (the
+fixed-wing lap first, then the active one warm from it, ``cold="two-phase"``).  The ratios
+compare like with like.
 
     python benchmarks/bench_active_aero.py [--repeat 3] [--model seed-incar] [--opening DEG] [--skip-catalunya]
 """
@@ -46,30 +48,38 @@ def median_of(repeat, make, solve):
 def case(track, ds, model, theta, repeat):
     th15 = theta[:15]
     one = IpoptSettings(race=False)
-    w_fix, r_fix, _, ws_fix = median_of(repeat, lambda: LapOCP(track, ds, model), lambda o: o.solve(th15))
-    w_one, r_one, _, ws_one = median_of(repeat, lambda: LapOCP(track, ds, model, ipopt=one), lambda o: o.solve(th15))
-    w_act, r_act, o_act, ws_act = median_of(repeat, lambda: ActiveLapOCP(track, ds, model, zones="auto"),
-                                            lambda o: o.solve(theta))
-    w_act1, r_act1, _, ws_act1 = median_of(repeat, lambda: ActiveLapOCP(track, ds, model, zones="auto", ipopt=one),
-                                           lambda o: o.solve(theta))
-    w_dir, r_dir, _, _ = median_of(1, lambda: ActiveLapOCP(track, ds, model, zones="auto", cold="direct"),
-                                   lambda o: o.solve(theta))
     fmt = lambda ws: " / ".join(f"{w:.2f}" for w in ws)  # noqa: E731
     its = lambda r: " + ".join(str(a["iterations"]) for a in r.attempts)  # noqa: E731
+    active = lambda ipopt=None, cold="direct": (  # noqa: E731
+        lambda: ActiveLapOCP(track, ds, model, zones="auto", ipopt=ipopt, cold=cold))
+    rows = {}
+    for key, make, solve in (
+            ("fixed wing, raced", lambda: LapOCP(track, ds, model), lambda o: o.solve(th15)),
+            ("fixed wing, one process", lambda: LapOCP(track, ds, model, ipopt=one), lambda o: o.solve(th15)),
+            ("active, direct, raced", active(), lambda o: o.solve(theta)),
+            ("active, direct, one process", active(one), lambda o: o.solve(theta)),
+            ("active + its fixed lap (solve --active-aero), raced", active(), lambda o: o.solve(theta, fixed=True)),
+            ("active + its fixed lap, one process", active(one), lambda o: o.solve(theta, fixed=True)),
+            ("active, two-phase, raced", active(cold="two-phase"), lambda o: o.solve(theta)),
+            ("active, two-phase, one process", active(one, "two-phase"), lambda o: o.solve(theta))):
+        rows[key] = median_of(repeat, make, solve)
+    r_act, o_act = rows["active + its fixed lap (solve --active-aero), raced"][1:3]
     print(f"{track.name} ds={ds} ({r_act.n_nodes} nodes), aero {model}, opening {theta[15]:g} deg, zones "
           f"({o_act.zone_source}): " + ", ".join(f"{z['start_m']:.0f}-{z['end_m']:.0f} m" for z in r_act.zones))
-    print(f"  fixed wing, raced when a core is free:  median {w_fix:.2f} s ({fmt(ws_fix)}), {r_fix.iterations} it, "
-          f"lap {r_fix.lap_time:.6f} s")
-    print(f"  fixed wing, one process:                median {w_one:.2f} s ({fmt(ws_one)}), {r_one.iterations} it, "
-          f"lap {r_one.lap_time:.6f} s")
-    print(f"  active flap (fixed lap, then warm), raced: median {w_act:.2f} s ({fmt(ws_act)}), {its(r_act)} it, "
-          f"lap {r_act.lap_time:.6f} s")
-    print(f"  active flap (fixed lap, then warm), one process: median {w_act1:.2f} s ({fmt(ws_act1)}), "
-          f"{its(r_act1)} it, lap {r_act1.lap_time:.6f} s")
-    print(f"  active flap, direct cold start, raced:  {w_dir:.2f} s (one run), {r_dir.iterations} it, "
-          f"lap {r_dir.lap_time:.6f} s")
-    print(f"  ratio active / fixed: {w_act / w_fix:.2f} raced, {w_act1 / w_one:.2f} in one process, direct "
-          f"{w_dir / w_fix:.2f} (target <= {TARGET_RATIO})")
+    for key, (w, r, _, ws) in rows.items():
+        print(f"  {key:52s} median {w:6.2f} s ({fmt(ws)}), {its(r) if hasattr(r, 'attempts') else r.iterations} it, "
+              f"lap {r.lap_time:.6f} s")
+    w = {k: v[0] for k, v in rows.items()}
+    ratio_raced = w["active, direct, raced"] / w["fixed wing, raced"]
+    ratio_one = w["active, direct, one process"] / w["fixed wing, one process"]
+    print(f"  ratio active / fixed (the direct start, the default): {ratio_raced:.2f} raced, {ratio_one:.2f} in one "
+          f"process (target <= {TARGET_RATIO}); with its fixed lap {w['active + its fixed lap (solve --active-aero), raced'] / w['fixed wing, raced']:.2f}"
+          f" / {w['active + its fixed lap, one process'] / w['fixed wing, one process']:.2f}; two-phase "
+          f"{w['active, two-phase, raced'] / w['fixed wing, raced']:.2f} / "
+          f"{w['active, two-phase, one process'] / w['fixed wing, one process']:.2f}")
+    two = rows["active, two-phase, raced"][1]
+    print(f"  laps: direct {r_act.lap_time:.6f} s, two-phase {two.lap_time:.6f} s; fixed lap from the active one "
+          f"{r_act.fixed_lap_time:.6f} s, cold fixed {rows['fixed wing, raced'][1].lap_time:.6f} s")
     print(f"  gain with the flap (against the fixed lap of the same local optimum): lap "
           f"{r_act.fixed_lap_time - r_act.lap_time:.4f} s ({r_act.fixed_lap_time:.4f} -> {r_act.lap_time:.4f} s), "
           f"top speed {r_act.v_max_kmh - r_act.fixed_v_max_kmh:+.2f} km/h ({r_act.fixed_v_max_kmh:.2f} -> "
@@ -77,7 +87,7 @@ def case(track, ds, model, theta, repeat):
     c, o = r_act.car_aero["closed"], r_act.car_aero["open"]
     print(f"  car aero closed CLA {c['CLA']:.4f} CDA {c['CDA']:.4f}; open CLA {o['CLA']:.4f} CDA {o['CDA']:.4f} m^2 "
           f"({100 * (o['CDA'] / c['CDA'] - 1):+.1f} % drag, {100 * (o['CLA'] / c['CLA'] - 1):+.1f} % downforce)")
-    return {"ratio_one": w_act1 / w_one, "ratio_raced": w_act / w_fix}
+    return {"ratio_one": ratio_one, "ratio_raced": ratio_raced}
 
 
 def main(argv=None):
@@ -102,7 +112,7 @@ def main(argv=None):
             print(f"Catalunya: {cat} not found, skipped")
     worst = max(r["ratio_raced"] for r in out)
     worst1 = max(r["ratio_one"] for r in out)
-    print(f"largest ratio active / fixed: {worst:.2f} raced, {worst1:.2f} in one process (target <= {TARGET_RATIO}: "
+    print(f"largest ratio active / fixed (direct start): {worst:.2f} raced, {worst1:.2f} in one process (target <= {TARGET_RATIO}: "
           f"{'met' if max(worst, worst1) <= TARGET_RATIO else 'NOT met'})")
     return 0 if np.isfinite(worst) else 1
 

@@ -119,7 +119,8 @@ def active(track):
 
 @pytest.fixture(scope="module")
 def active_res(active, space):
-    return active.solve(space.baseline)  # cold: the fixed-wing lap, then the active one warm from it
+    # cold (the direct start), and the fixed-wing lap of the same optimum warm-started from it
+    return active.solve(space.baseline, fixed=True)
 
 
 def test_no_zone_reproduces_the_fixed_wing_lap(track, space, fixed):
@@ -133,12 +134,17 @@ def test_no_zone_reproduces_the_fixed_wing_lap(track, space, fixed):
     assert res.dT_dtheta[15] == 0.0
 
 
-def test_two_phase_and_direct_cold_starts_find_the_same_lap(track, space, fixed, active_res):
-    assert active_res.fixed_lap_time == pytest.approx(fixed.lap_time, abs=1e-9)
-    assert [a["phase"] for a in active_res.attempts] == ["fixed wing", "active, warm from the fixed wing"]
-    direct = ActiveLapOCP(track, DS, "seed-incar", zones="detect", cold="direct").solve(space.baseline)
-    assert direct.fixed_lap_time is None
-    assert abs(direct.lap_time - active_res.lap_time) < 1e-6
+def test_two_phase_and_direct_cold_starts_find_the_same_laps(track, space, fixed, active_res):
+    # the direct start's fixed lap, warm from the active one, is the plain cold fixed-wing lap
+    assert active_res.fixed_lap_time == pytest.approx(fixed.lap_time, abs=1e-7)
+    assert active_res.fixed.iterations <= 10  # a warm re-solve, not a cold one
+    assert active_res.attempts[-1]["phase"] == "fixed wing, warm from the active lap"
+    two = ActiveLapOCP(track, DS, "seed-incar", zones="detect", cold="two-phase").solve(space.baseline)
+    assert [a["phase"] for a in two.attempts] == ["fixed wing", "active, warm from the fixed wing"]
+    assert two.fixed_lap_time == pytest.approx(fixed.lap_time, abs=1e-9)
+    assert abs(two.lap_time - active_res.lap_time) < 1e-6
+    plain = ActiveLapOCP(track, DS, "seed-incar", zones="detect").solve(space.baseline)
+    assert plain.fixed_lap_time is None and plain.fixed is None  # no fixed lap unless asked
     assert active_res.lap_time < fixed.lap_time - 1e-3  # the flap gains
     assert active_res.v_max_kmh > active_res.fixed_v_max_kmh
 
@@ -200,13 +206,29 @@ def test_gradient_matches_finite_differences_of_the_lap_time(active, active_res,
 
 
 def test_failed_solve_raises(track, space):
-    ocp = ActiveLapOCP(track, DS, "seed-incar", zones="detect", ipopt=IpoptSettings(max_iter=3, restart_after=0))
+    ocp = ActiveLapOCP(track, DS, "seed-incar", zones="detect", cold="two-phase",
+                       ipopt=IpoptSettings(max_iter=3, restart_after=0))
     with pytest.raises(SolveError, match="did not converge"):
         ocp.solve(space.baseline)  # the fixed-wing phase fails, then the direct start
     ocp = ActiveLapOCP(track, DS, "seed-incar", zones="detect", cold="direct",
                        ipopt=IpoptSettings(max_iter=3, restart_after=0))
     with pytest.raises(SolveError, match="did not converge"):
         ocp.solve(space.baseline)
+
+
+def test_a_fixed_lap_that_fails_leaves_the_active_lap_standing(track, space, monkeypatch, active_res):
+    ocp = ActiveLapOCP(track, DS, "seed-incar", zones="detect")
+
+    def fails(theta, warm=None):
+        raise SolveError("Ipopt did not converge (made to fail)", "Maximum_Iterations_Exceeded", 10.0,
+                         {"iter_count": 7})
+
+    monkeypatch.setattr(ocp.fixed, "solve", fails)
+    res = ocp.solve(space.baseline, fixed=True)
+    assert res.lap_time == pytest.approx(active_res.lap_time, abs=1e-9)
+    assert res.fixed is None and res.fixed_lap_time is None
+    assert res.attempts[-1] == {"phase": "fixed wing, warm from the active lap",
+                                "status": "failed: Maximum_Iterations_Exceeded", "iterations": 7}
 
 
 def test_bad_input_is_refused(track, space):
@@ -281,7 +303,7 @@ def test_whole_gradient_matches_finite_differences(track, space, model):
 def test_viscous_active_lap(track, space):
     th = space.baseline.copy()
     th[15] = 16.0
-    res = ActiveLapOCP(track, DS, "viscous", zones="detect").solve(th)
+    res = ActiveLapOCP(track, DS, "viscous", zones="detect").solve(th, fixed=True)
     assert res.lap_time < res.fixed_lap_time - 0.01 and res.v_max_kmh > res.fixed_v_max_kmh
     assert res.dT_dtheta[15] < 0.0
 
@@ -309,7 +331,7 @@ def catalunya(request, space):
         pytest.skip(f"{path} not found (the TUMFTM tracks beside the repository)")
     th = space.baseline.copy()
     th[15] = VALIDATION_OPENING[request.param]
-    return ActiveLapOCP(load_track(path), 2.5, request.param, zones="auto").solve(th)
+    return ActiveLapOCP(load_track(path), 2.5, request.param, zones="auto").solve(th, fixed=True)
 
 
 @pytest.mark.slow

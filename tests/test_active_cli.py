@@ -39,8 +39,8 @@ def solved(tmp_path_factory):
 def test_reports_the_lap_with_and_without_the_flap(solved):
     d, fixed, _ = solved
     assert d["active_aero"] is True and d["track"] == TRACK
-    # the fixed lap of the two-phase start is the plain fixed-wing solve, to the bit
-    assert d["fixed_lap_time_s"] == fixed["lap_time_s"]
+    # the fixed lap, warm-started from the lap with the flap, is the plain cold fixed-wing solve's
+    assert d["fixed_lap_time_s"] == pytest.approx(fixed["lap_time_s"], abs=1e-7)
     assert d["gain_s"] == pytest.approx(d["fixed_lap_time_s"] - d["lap_time_s"], abs=0)
     assert 1e-3 < d["gain_s"] < 0.1  # seed-incar at 6 deg: a few ms (docs/active_aero.md)
     assert d["v_max_gain_kmh"] == pytest.approx(d["v_max_kmh"] - d["fixed_v_max_kmh"])

@@ -142,7 +142,7 @@ def solved():
     from winglap.tracks import load_track
 
     track = load_track("synthetic-3100")
-    res = ActiveLapOCP(track, ds=8.0, model="seed-incar", zones="auto").solve()
+    res = ActiveLapOCP(track, ds=8.0, model="seed-incar", zones="auto").solve(fixed=True)
     return res, track
 
 
@@ -150,7 +150,7 @@ def test_a_solved_lap_shuts_outside_the_zones_and_opens_inside(solved, tmp_path)
     res, track = solved
     lap = flap_lap(res, track)
     assert lap.opening_deg == pytest.approx(res.design[active_space().index("flap2_open_deg")])
-    assert lap.v_fixed is not None  # the cold start's fixed lap: the speed without the flap
+    assert lap.v_fixed is not None  # the fixed lap of the same optimum: the speed without the flap
     frames = lap_frames(lap, 400)
     h = float(np.max(np.diff(lap.s)))
     n_in = 0

@@ -346,7 +346,8 @@ def _solve_text(d: dict) -> str:
 
 def _solve_active(args) -> None:
     """``winglap solve --active-aero``: the lap with the movable flap and the fixed lap of the same
-    local optimum (:class:`~winglap.ocp.active.lap.ActiveLapOCP`'s two-phase cold start)."""
+    local optimum (:meth:`~winglap.ocp.active.lap.ActiveLapOCP.solve` with ``fixed=True``: the flap
+    held closed, warm-started from the lap with the flap)."""
     from winglap.aero import get_model
     from winglap.aero.active import OPENING_NAME, ActiveWing
     from winglap.progress import ticking
@@ -387,8 +388,8 @@ def _solve_active(args) -> None:
     t0 = time.perf_counter()
     ocp = ActiveLapOCP(track, ds=args.ds, model=wing.model, car=car_p, zones=zones, t_act=t_act,
                        close_when_braking=brake)
-    with ticking("  solving the fixed lap, then the lap with the flap (Ipopt)"):
-        res = ocp.solve(theta)
+    with ticking("  solving the lap with the flap, then the fixed lap from it (Ipopt)"):
+        res = ocp.solve(theta, fixed=True)
     solve_wall = time.perf_counter() - t0
     obj = _active_summary(res, space, zones_from, solve_wall, ocp.build_s)
     obj["t_act_from"] = "command line" if args.actuation_s is not None else "car file"
@@ -441,7 +442,7 @@ def _active_text(d: dict) -> str:
     wc, wo = d["wing"]["closed"], d["wing"]["open"]
     if d["fixed_lap_time_s"] is None:
         head = [f"{d['track']}: lap time {d['lap_time_s']:.3f} s with the movable flap (no fixed lap of the same "
-                "local optimum: the fixed-wing phase of the cold start did not converge)"]
+                "local optimum: the fixed-wing solve warm from it did not converge)"]
     else:
         head = [f"{d['track']}: lap time {d['fixed_lap_time_s']:.3f} s with the flap fixed closed, "
                 f"{d['lap_time_s']:.3f} s with the movable flap: {1e3 * d['gain_s']:.1f} ms faster",
@@ -451,7 +452,8 @@ def _active_text(d: dict) -> str:
     opened = ", ".join(f"{a:.0f}-{b:.0f} m" for a, b in d["open_m"]) or "nowhere"
     lines = head + [
         f"  (aero {d['aero_model']}, ds {d['ds_m']:.2f} m, {d['n_nodes']} nodes; Ipopt {d['status']}, "
-        f"{d['iterations']} iterations in all)",
+        f"{d['iterations']} iterations" + "".join(f", the fixed lap {a['iterations']} more" for a in d["attempts"]
+                                                  if a.get("phase") == "fixed wing, warm from the active lap") + ")",
         f"activation zones ({d['zones_from']}): {zones}",
         f"the flap opens (mode > 0.5) at s = {opened}",
         f"opening {d['flap_open_deg']:g} deg; actuation {d['t_act_s']:g} s closed to open ({d['t_act_from']})"

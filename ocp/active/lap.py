@@ -77,7 +77,8 @@ class ActiveLapResult:
     objective: float  # lap time + regularisation [s]
     traces: dict = field(repr=False)  # s, t, v, vx, n, mode, Fx, delta, CLA, CDA, ... along the lap
     attempts: list = field(default_factory=list)
-    # the two-phase cold start's fixed-wing lap (the closed wing, same grid): None otherwise
+    # the fixed-wing lap of the same local optimum (the closed wing, same grid): the two-phase cold
+    # start's first phase, or with solve(fixed=True) the fixed lap warm-started from this one; else None
     fixed_lap_time: float | None = None  # [s]
     fixed_v_max_kmh: float | None = None
     fixed_dT_dtheta: np.ndarray | None = field(default=None, repr=False)  # (15,) [s per unit]
@@ -173,7 +174,9 @@ class ActiveLapOCP:
     control-rate regularisation (the fixed-wing default) and one of the mode (default none);
     ``threads``: threads that evaluate the node functions in the solves that do not race (default:
     :func:`winglap.ocp.solver.race.eval_threads` of ``IpoptSettings.threads``, as the fixed wing's;
-    raced solves evaluate in one thread each).
+    raced solves evaluate in one thread each); ``cold``: the cold start, ``"direct"`` (the default:
+    the active NLP from the quasi-steady guess, :meth:`_cold_direct`) or ``"two-phase"`` (the
+    fixed-wing lap first, then the active lap warm-started from it).
     """
 
     SOLVER_NAME = "active_lap"
@@ -182,7 +185,7 @@ class ActiveLapOCP:
                  zones=None, t_act: float | None = None, close_when_braking: bool | None = None,
                  balance: str = "closed", gap_mm: float = DEFAULT_GAP_MM, ipopt: IpoptSettings | None = None,
                  reg: tuple[float, float] = DEFAULT_REG, reg_mode: float = 0.0, threads: int | None = None,
-                 cold: str = "two-phase"):
+                 cold: str = "direct"):
         from winglap.tracks.zones import zone_mask
 
         t0 = time.perf_counter()
@@ -208,8 +211,8 @@ class ActiveLapOCP:
         self._base_opts = {"ipopt": self.ipopt.options(), "print_time": False, "error_on_fail": False,
                            "calc_lam_p": False}
         self._opts = dict(self._base_opts, **self.deriv.options())
-        # built on first need (the direct cold start; the default two-phase start only warm-solves
-        # this NLP): the serial derivatives of the raced solves and the cold solver
+        # built on first need (the two-phase start only warm-solves this NLP): the serial
+        # derivatives of the raced solves and the cold solver
         self._opts_serial_d = None
         self._solver = None
         self._budget = None
@@ -219,12 +222,21 @@ class ActiveLapOCP:
         self._out_fun, self._out_keys = node_outputs(self.car)
         self._g_fun = ca.Function("active_g", [self.tr.nlp["x"], self.tr.nlp["p"]], [self.tr.nlp["g"]])
         self._last: Warm | None = None
-        # the fixed-wing lap of the two-phase cold start: the same grid, car, model and regularisation
-        self.fixed = LapOCP(track, ds, self.model, self.car, ipopt=self.ipopt, reg=reg) if cold == "two-phase" else None
+        # the fixed-wing lap (the same grid, car, model and regularisation): the first phase of the
+        # two-phase cold start, or the closed lap of solve(fixed=True); built on first need
+        self._reg = reg
+        self._fixed_ocp = None
         self._fixed_result = None
         self.build_s = time.perf_counter() - t0
 
     # -- the pieces ----------------------------------------------------------------------------------
+    @property
+    def fixed(self) -> LapOCP:
+        """The fixed-wing lap of the closed wing on the same grid, car, model and regularisation."""
+        if self._fixed_ocp is None:
+            self._fixed_ocp = LapOCP(self.track, self.tr.h, self.model, self.car, ipopt=self.ipopt, reg=self._reg)
+        return self._fixed_ocp
+
     @property
     def solver(self):
         """The cold solver (the last entry of the direct cold start's sequence)."""
@@ -283,16 +295,31 @@ class ActiveLapOCP:
         lam_g = np.array([lookup.get(key, 0.0) for key in zip(tr.row_node.tolist(), tr.row_kind.tolist())])
         return Warm(X.ravel(order="F"), LX.ravel(order="F"), lam_g, None)
 
+    def closed_warm(self, warm: Warm) -> Warm:
+        """A warm start for :attr:`fixed` from ``warm``, a solution of this OCP: the states, the
+        controls and their multipliers, the mode and its rows dropped (the flap held closed)."""
+        tr, N = self.tr, self.tr.N
+        X = np.asarray(warm.x, float).reshape(NODE_VARS_ACTIVE, N, order="F")[:NODE_VARS]
+        LX = np.asarray(warm.lam_x, float).reshape(NODE_VARS_ACTIVE, N, order="F")[:NODE_VARS]
+        lookup = dict(zip(zip(tr.row_node.tolist(), tr.row_kind.tolist()), np.asarray(warm.lam_g, float)))
+        keys = zip(np.repeat(np.arange(N), NODE_ROWS).tolist(), np.tile(np.arange(NODE_ROWS), N).tolist())
+        lam_g = np.array([lookup.get(key, 0.0) for key in keys])
+        return Warm(X.ravel(order="F"), LX.ravel(order="F"), lam_g, None)
+
     # -- solve ---------------------------------------------------------------------------------------
-    def solve(self, theta=None, *, warm: Warm | bool | None = None) -> ActiveLapResult:
+    def solve(self, theta=None, *, warm: Warm | bool | None = None, fixed: bool = False) -> ActiveLapResult:
         """Solve at the 16-variable design ``theta`` (default: the baseline); ``warm=True`` starts
-        from the last solution (primal and dual), a :class:`Warm` from that one."""
+        from the last solution (primal and dual), a :class:`Warm` from that one.  ``fixed=True``
+        also solves the fixed-wing lap of the same local optimum (the flap held closed,
+        warm-started from this solution; a few iterations) for the result's ``fixed_lap_time``,
+        ``fixed_v_max_kmh``, ``fixed_dT_dtheta`` and ``fixed`` (the two-phase cold start has it
+        anyway)."""
         theta = self.space.validate(self.space.baseline if theta is None else theta)
         p = self.wing.outputs(theta)  # OpenStateError where the open wing is outside the model
         with blas_threads(1):
-            return self._solve(theta, p, warm)
+            return self._solve(theta, p, warm, fixed)
 
-    def _solve(self, theta, p, warm) -> ActiveLapResult:
+    def _solve(self, theta, p, warm, fixed=False) -> ActiveLapResult:
         t0 = time.perf_counter()
         tr = self.tr
         args = dict(p=p, lbx=tr.lbx, ubx=tr.ubx, lbg=tr.lbg, ubg=tr.ubg)
@@ -333,17 +360,32 @@ class ActiveLapOCP:
         dT_dp = dJ_dp - T_ref * dR_dp
         Jw = self.wing.jacobian(theta)
         grad_wall = time.perf_counter() - tg
+        if fixed and self._fixed_result is None:
+            # the closed lap from this one's neighbourhood; LapOCP's warm solve falls back to cold
+            # (its own solve_wall_s; this result's is the active solve's); a fixed lap that does not
+            # converge leaves fixed_lap_time None and says so in the attempts, the active lap stands
+            try:
+                rf = self.fixed.solve(theta[:N_WING], warm=self.closed_warm(self._last))
+            except SolveError as exc:
+                entry = {"phase": "fixed wing, warm from the active lap", "status": f"failed: {exc.status}",
+                         "iterations": int(exc.stats.get("iter_count", 0))}
+            else:
+                self._fixed_result = rf
+                entry = {"phase": "fixed wing, warm from the active lap", "status": rf.status,
+                         "iterations": rf.iterations, "wall_s": rf.solve_wall_s + rf.gradient_wall_s}
+            stats = dict(stats, attempts=list(stats.get("attempts", [])) + [entry])
         return self._result(x, p, theta, Jw.T @ dT_dp, Jw.T @ dJ_dp, dT_dp, stats, wall, grad_wall,
                             float(sol["f"]) * T_ref, isinstance(warm, Warm))
 
     def _cold(self, theta, p, args):
-        """A cold solve.  ``cold="two-phase"`` (the default): the fixed-wing lap of the closed wing
+        """A cold solve.  ``cold="direct"`` (the default): :meth:`_cold_direct`.  ``cold="two-phase"``:
+        the fixed-wing lap of the closed wing
         (:class:`~winglap.ocp.solver.lap.LapOCP`, with its own restarts and race), then the active lap
         warm-started from it (:meth:`warm_from`); the flap's gain is then measured against the
         fixed lap of the same local optimum (``fixed_lap_time`` of the result).  Should the warm
-        active solve not converge, or with ``cold="direct"``: :meth:`_cold_direct`."""
+        active solve not converge: :meth:`_cold_direct`."""
         self._fixed_result = None
-        if self.fixed is not None:
+        if self.cold == "two-phase":
             try:
                 rf = self.fixed.solve(theta[:N_WING])
             except SolveError as exc:
