@@ -50,13 +50,20 @@ IPOPT_CANDIDATES = {
     "loqo": ("adaptive barrier with the LOQO oracle (no extra probing solves)", {"mu_oracle": "loqo"}),
     "probing": ("adaptive barrier with the probing oracle", {"mu_oracle": "probing"}),
     "monotone": ("monotone (Fiacco-McCormick) barrier", {"mu_strategy": "monotone"}),
+    "no-refinement": ("no forced iterative refinement of each KKT solve (min_refinement_steps 0: "
+                      "refined only when the residual ratio asks for it)", {"min_refinement_steps": 0}),
+}
+#: the same options on the NLP compiled to C (winglap.ocp.solver.compiled; built once, cached)
+COMPILED = {
+    "compiled": ("the NLP compiled to C, today's options", {}),
+    "compiled-no-refinement": ("the NLP compiled to C, min_refinement_steps 0", {"min_refinement_steps": 0}),
 }
 FATROP = {
     "fatrop": ("fatrop (Riccati recursion) on the stage-wise NLP", {}),
     "ipopt-stagewise": ("Ipopt + MUMPS on the same stage-wise NLP (reference for fatrop)", {}),
 }
 DEFAULT_CANDIDATES = "default,warm-mumps,monotone,fatrop"
-ALL_CANDIDATES = ",".join([*IPOPT_CANDIDATES, *FATROP])
+ALL_CANDIDATES = ",".join([*IPOPT_CANDIDATES, *COMPILED, *FATROP])
 
 
 def parse_tracks(spec: str) -> list[tuple[str, float]]:
@@ -110,9 +117,16 @@ def status_of(stats: dict) -> str:
     return f"{'success' if stats.get('success') else 'failed'} (fatrop flag {status})"
 
 
-def run_ipopt(track, ds: float, options: dict, max_iter: int) -> dict:
-    """One cold Ipopt solve of the lap NLP with ``options`` over today's."""
-    ocp = LapOCP(track, ds, ipopt=IpoptSettings(race=False, restart_after=0, max_iter=max_iter, extra=options))
+def run_ipopt(track, ds: float, options: dict, max_iter: int, compiled: bool = False) -> dict:
+    """One cold Ipopt solve of the lap NLP with ``options`` over today's (``compiled``: the NLP
+    compiled to C, its build or cache lookup excluded)."""
+    settings = IpoptSettings(race=False, restart_after=0, max_iter=max_iter, extra=options)
+    if compiled:
+        from winglap.ocp.solver.compiled import compiled_ocp
+
+        ocp = compiled_ocp(track, ds, ipopt=settings)
+    else:
+        ocp = LapOCP(track, ds, ipopt=settings)
     theta = ocp.space.baseline
     p = ocp.model.outputs(theta) if ocp.parameter_route else theta
     x0 = ocp.initial_guess(theta)
@@ -146,6 +160,8 @@ def run_stagewise(track, ds: float, which: str, max_iter: int) -> dict:
 def run(track, ds: float, name: str, max_iter: int) -> dict:
     if name in FATROP:
         return run_stagewise(track, ds, name, max_iter)
+    if name in COMPILED:
+        return run_ipopt(track, ds, COMPILED[name][1], max_iter, compiled=True)
     return run_ipopt(track, ds, IPOPT_CANDIDATES[name][1], max_iter)
 
 
@@ -188,7 +204,7 @@ def main(argv=None) -> None:
     a = ap.parse_args(argv)
     names = (ALL_CANDIDATES if a.candidates == "all" else a.candidates).split(",")
     for n in names:
-        if n not in IPOPT_CANDIDATES and n not in FATROP:
+        if n not in IPOPT_CANDIDATES and n not in FATROP and n not in COMPILED:
             ap.error(f"unknown candidate {n!r}")
     for track_name, ds in parse_tracks(a.tracks):
         track = open_track(track_name)
