@@ -34,6 +34,7 @@ import numpy as np
 from winglap.ocp.nlp.layout import (CONTROL_VARS, DELTA, FX, N_CAR_AERO, N_PATH, N_STATES, NODE_ROWS,
                                     NODE_VARS, PATH_ROWS, STATE_VARS, U_SCALE, X_SCALE, design_offset,
                                     n_rows, n_variables, row_index, var_index)
+from winglap.ocp.nlp.node_code import compiled_node_functions, node_code_mode
 from winglap.ocp.nlp.transcription import Transcription, node_function
 
 #: entries of a node's Jacobian blocks: the defects' (states x variables) and the path rows'
@@ -109,11 +110,12 @@ class _Assembly:
         syms = [o for _, _, out in calls for o in out]
         asm = ca.Function(f"{name}_assembly", list(ins) + syms, outs)
 
-        def build(threads: int) -> ca.Function:
+        def build(threads: int, nodes: dict | None = None) -> ca.Function:
+            # nodes: node Function name -> its compiled external (winglap.ocp.nlp.node_code)
             mapped = _mapper(self.N, threads)
             vals = []
             for f, args, _ in calls:
-                r = mapped(f)(*args)
+                r = mapped((nodes or {}).get(f.name(), f))(*args)
                 vals += list(r) if isinstance(r, (list, tuple)) else [r]
             res = asm(*ins, *vals)
             return ca.Function(name, list(ins), list(res) if isinstance(res, (list, tuple)) else [res],
@@ -121,10 +123,12 @@ class _Assembly:
         return build
 
 
-def nlp_derivative_functions(tr: Transcription, car, threads: int = 1) -> dict:
+def nlp_derivative_functions(tr: Transcription, car, threads: int = 1, node_code: str = "vm") -> dict:
     """``{"grad_f", "jac_g", "hess_lag"}`` Functions for ``nlpsol`` options (and the parameter
-    derivatives of the gradient, ``_dp``/``_dpp``); ``threads`` evaluate the nodes."""
-    return nlp_derivative_builder(tr, car)(threads)
+    derivatives of the gradient, ``_dp``/``_dpp``); ``threads`` evaluate the nodes;
+    ``node_code``: "vm" (the default here: pure CasADi Functions, as the C export needs them) or
+    "compiled" (:mod:`.node_code`)."""
+    return nlp_derivative_builder(tr, car)(threads, node_code)
 
 
 def nlp_derivative_builder(tr: Transcription, car) -> Callable[[int], dict]:
@@ -197,9 +201,24 @@ def nlp_derivative_builder(tr: Transcription, car) -> Callable[[int], dict]:
             Lpp = Lpp + La_sum[i] * ca.hessian(aero_p[i], p)[0]
         return ca.Function("nlp_dpp", [w, p, lam_f, lam_g], [Lpp], ["x", "p", "lam_f", "lam_g"], ["Lpp"])
 
-    def build(threads: int = 1) -> dict:
-        return {"grad_f": grad_f(threads), "jac_g": jac_g(threads), "hess_lag": hess_lag(threads),
-                "_dp": dp(threads), "_dpp": LazyFunction(lambda: build_dpp(threads))}
+    compiled: dict = {}
+
+    def nodes(node_code: str | None) -> dict | None:
+        """The compiled node functions by name (None: the virtual machine's), compiled once."""
+        if (node_code or node_code_mode()) == "vm":
+            return None
+        if "nodes" not in compiled:
+            fs = [f_grad, f_jac, f_hess, Lk_a]
+            ext = compiled_node_functions(fs)
+            compiled["nodes"] = None if ext is None else {f.name(): e for f, e in zip(fs, ext)}
+        return compiled["nodes"]
+
+    def build(threads: int = 1, node_code: str | None = None) -> dict:
+        """The derivative set on ``threads`` threads; ``node_code`` "compiled" or "vm" (default:
+        :func:`~winglap.ocp.nlp.node_code.node_code_mode`)."""
+        nd = nodes(node_code)
+        return {"grad_f": grad_f(threads, nd), "jac_g": jac_g(threads, nd), "hess_lag": hess_lag(threads, nd),
+                "_dp": dp(threads, nd), "_dpp": LazyFunction(lambda: build_dpp(threads))}
     return build
 
 
@@ -382,4 +401,6 @@ def _free_design_builder(tr: Transcription, car) -> Callable[[int], dict]:
     H = ca.sparsity_cast(ca.vertcat(*hvals)[permH.tolist()], spH)
     hess_lag = A.function("nlp_hess_l", [x, p, lam_f, lam_g], [H],
                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-    return lambda threads=1: {"grad_f": grad_f(threads), "jac_g": jac_g(threads), "hess_lag": hess_lag(threads)}
+    # (its node functions stay in the virtual machine: node_code is accepted and not used)
+    return lambda threads=1, node_code=None: {"grad_f": grad_f(threads), "jac_g": jac_g(threads),
+                                              "hess_lag": hess_lag(threads)}

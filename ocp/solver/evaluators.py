@@ -43,14 +43,16 @@ def nlpsol_derivatives(derivs: dict) -> dict:
 
 def hand_built(nlp: dict, build, threads: int, options: dict) -> Evaluators:
     """The evaluators of the NLP expressions ``nlp`` with the hand-built derivatives ``build``
-    (``threads -> derivative set``, :func:`~winglap.ocp.nlp.derivatives.nlp_derivative_builder`):
-    the raced solves in one thread each, the others on ``threads``."""
+    (``(threads, node_code) -> derivative set``,
+    :func:`~winglap.ocp.nlp.derivatives.nlp_derivative_builder`): the raced solves in one thread
+    each, the others on ``threads``; the node functions compiled where a compiler works
+    (:mod:`winglap.ocp.nlp.node_code`), and the pure CasADi set beside them for the C export."""
     serial = build(1)
     threaded = build(threads) if threads > 1 else serial
     return Evaluators(nlp=nlp, derivatives=serial, threaded=threaded,
                       options=dict(options, **nlpsol_derivatives(threaded)),
                       options_serial=dict(options, **nlpsol_derivatives(serial)),
-                      threads=threads, casadi_derivatives=serial)
+                      threads=threads, casadi_derivatives=build(1, "vm"))
 
 
 def casadi_derived(nlp: dict, options: dict) -> Evaluators:
