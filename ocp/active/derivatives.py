@@ -16,6 +16,7 @@ x' R_h x / 2``, where ``Y``'s column k, ``y_k = y(w_k, kappa_k, p)``, is the nod
 This is the structure the fixed-wing NLP's hand-built derivatives use
 (:mod:`winglap.ocp.nlp.derivatives`), found here from the two matrices rather than written
 out row by row.  A test checks every derivative against CasADi's own of the NLP expressions.
+The node functions are compiled to C where a compiler works (:mod:`winglap.ocp.nlp.node_code`).
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ import numpy as np
 import scipy.sparse as sps
 
 from winglap.ocp.active.transcription import DT, N_P, N_Y, NODE_VARS_ACTIVE, ActiveTranscription, _dm
+from winglap.ocp.nlp.node_code import compiled_node_functions
 
 NV = NODE_VARS_ACTIVE
 
@@ -66,6 +68,10 @@ class NodeDerivatives:
                              [ca.vertcat(*[Hk[int(r), int(q)] for r, q in zip(hr, hc)])])
         f_dp = ca.Function("active_node_dp", [w, kap, p, c],
                            [ca.densify(ca.jacobian(ca.gradient(Lk, w), p)), ca.densify(ca.jacobian(y, p))])
+        # compiled to C where a compiler works (the same numbers to the bit; winglap.ocp.nlp.node_code)
+        compiled = compiled_node_functions([f_jac, f_grad, f_hess, f_dp])
+        if compiled is not None:
+            f_jac, f_grad, f_hess, f_dp = compiled
         mapped = (lambda f: f.map(N, "thread", int(threads))) if threads > 1 else (lambda f: f.map(N))
         nj, nh = jr.size, hr.size
         k = np.arange(N)
