@@ -50,6 +50,8 @@ IPOPT_CANDIDATES = {
     "loqo": ("adaptive barrier with the LOQO oracle (no extra probing solves)", {"mu_oracle": "loqo"}),
     "probing": ("adaptive barrier with the probing oracle", {"mu_oracle": "probing"}),
     "monotone": ("monotone (Fiacco-McCormick) barrier", {"mu_strategy": "monotone"}),
+    "vm-nodes": ("today's options, the node functions in CasADi's virtual machine (WINGLAP_NODE_CODE=vm) "
+                 "instead of compiled", {}),
     "no-refinement": ("no forced iterative refinement of each KKT solve (min_refinement_steps 0: "
                       "refined only when the residual ratio asks for it)", {"min_refinement_steps": 0}),
 }
@@ -117,16 +119,22 @@ def status_of(stats: dict) -> str:
     return f"{'success' if stats.get('success') else 'failed'} (fatrop flag {status})"
 
 
-def run_ipopt(track, ds: float, options: dict, max_iter: int, compiled: bool = False) -> dict:
+def run_ipopt(track, ds: float, options: dict, max_iter: int, compiled: bool = False,
+              node_code: str | None = None) -> dict:
     """One cold Ipopt solve of the lap NLP with ``options`` over today's (``compiled``: the NLP
     compiled to C, its build or cache lookup excluded)."""
     settings = IpoptSettings(race=False, restart_after=0, max_iter=max_iter, extra=options)
+    old = os.environ.get("WINGLAP_NODE_CODE")
+    if node_code is not None:  # read when the derivatives are built
+        os.environ["WINGLAP_NODE_CODE"] = node_code
     if compiled:
         from winglap.ocp.solver.compiled import compiled_ocp
 
         ocp = compiled_ocp(track, ds, ipopt=settings)
     else:
         ocp = LapOCP(track, ds, ipopt=settings)
+    if node_code is not None:
+        os.environ.pop("WINGLAP_NODE_CODE", None) if old is None else os.environ.update(WINGLAP_NODE_CODE=old)
     theta = ocp.space.baseline
     p = ocp.model.outputs(theta) if ocp.parameter_route else theta
     x0 = ocp.initial_guess(theta)
@@ -162,7 +170,7 @@ def run(track, ds: float, name: str, max_iter: int) -> dict:
         return run_stagewise(track, ds, name, max_iter)
     if name in COMPILED:
         return run_ipopt(track, ds, COMPILED[name][1], max_iter, compiled=True)
-    return run_ipopt(track, ds, IPOPT_CANDIDATES[name][1], max_iter)
+    return run_ipopt(track, ds, IPOPT_CANDIDATES[name][1], max_iter, node_code="vm" if name == "vm-nodes" else None)
 
 
 def median_of(runs: list[dict]) -> dict:
