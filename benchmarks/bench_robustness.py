@@ -17,6 +17,7 @@ construction, which is reported separately.
 
     python benchmarks/bench_robustness.py [--skip-sweep] [--skip-tracks] [--skip-targets]
         [--sweep-ds 2] [--tracks-ds 3] [--designs 32] [--ipopt '{"option": value}'] [--reg 1e-3,1e-6]
+        [--coarse-start 3]
 
 ``--ipopt`` adds Ipopt options (JSON) on top of the product's defaults, to
 compare settings in one run.
@@ -63,11 +64,18 @@ def timed_solve(ocp: LapOCP, theta=None, warm=None) -> dict:
     c0, w0 = cpu_time(), time.perf_counter()
     try:
         r = ocp.solve(theta, warm=warm)
-        out = dict(ok=r.status in OK_STATUSES, status=r.status, it=r.iterations, T=r.lap_time)
+        out = dict(ok=r.status in OK_STATUSES, status=r.status, it=r.iterations, T=r.lap_time,
+                   coarse_it=sum(a["iterations"] for a in r.attempts if "coarse_step" in a))
     except SolveError as e:
-        out = dict(ok=False, status=e.status, it=int(e.stats.get("iter_count", -1)), T=float("nan"))
+        out = dict(ok=False, status=e.status, it=int(e.stats.get("iter_count", -1)), T=float("nan"),
+                   coarse_it=sum(a["iterations"] for a in e.stats.get("attempts", []) if "coarse_step" in a))
     out.update(cpu=cpu_time() - c0, wall=time.perf_counter() - w0)
     return out
+
+
+def _coarse(r: dict) -> str:
+    """The coarse grid's iterations of a coarse start (--coarse-start), beside the fine grid's."""
+    return f" (+{r['coarse_it']:4d} coarse)" if r.get("coarse_it") else ""
 
 
 def sobol_designs(n: int, seed: int = 0) -> np.ndarray:
@@ -79,10 +87,13 @@ def sobol_designs(n: int, seed: int = 0) -> np.ndarray:
 
 def _summary(rows: list[dict]) -> str:
     its = [r["it"] for r in rows]
+    coarse = [r.get("coarse_it", 0) for r in rows]
     cpu = [r["cpu"] for r in rows]
     wall = [r["wall"] for r in rows]
     ok = sum(r["ok"] for r in rows)
-    return (f"{ok}/{len(rows)} converged; iterations median {statistics.median(its):.0f}, max {max(its)}; "
+    extra = (f" (coarse grid: median {statistics.median(coarse):.0f}, max {max(coarse)})" if any(coarse) else "")
+    return (f"{ok}/{len(rows)} converged; iterations median {statistics.median(its):.0f}, max {max(its)}{extra}, "
+            f"{sum(i <= 80 for i in its)} within 80; "
             f"CPU median {statistics.median(cpu):.1f} s, max {max(cpu):.1f} s, total {sum(cpu):.0f} s; "
             f"wall median {statistics.median(wall):.1f} s, max {max(wall):.1f} s")
 
@@ -94,7 +105,7 @@ def sweep(ds: float, n: int):
     for i, theta in enumerate(sobol_designs(n)):
         r = timed_solve(ocp, theta)
         rows.append(r)
-        print(f"  design {i:2d}: {r['status']:<26s} {r['it']:4d} it  T {r['T']:.4f} s  "
+        print(f"  design {i:2d}: {r['status']:<26s} {r['it']:4d} it{_coarse(r)}  T {r['T']:.4f} s  "
               f"CPU {r['cpu']:.1f} s  wall {r['wall']:.1f} s", flush=True)
     print(f"design sweep ({n} scrambled-Sobol designs over the 15-D box, synthetic-3100, ds={ds}, cold): "
           + _summary(rows))
@@ -109,7 +120,7 @@ def all_tracks(ds: float):
         r = timed_solve(ocp)
         r["name"] = path.stem
         rows.append(r)
-        print(f"  {path.stem:<14s} N={ocp.tr.N:5d} {r['status']:<26s} {r['it']:4d} it  T {r['T']:9.4f} s  "
+        print(f"  {path.stem:<14s} N={ocp.tr.N:5d} {r['status']:<26s} {r['it']:4d} it{_coarse(r)}  T {r['T']:9.4f} s  "
               f"CPU {r['cpu']:5.1f} s  wall {r['wall']:5.1f} s", flush=True)
     print(f"all circuits at ds={ds} (cold): " + _summary(rows))
     return rows
@@ -160,6 +171,9 @@ def main(argv=None):
     ap.add_argument("--mu-globalization", default=None,
                     help="Ipopt's adaptive_mu_globalization (default: IpoptSettings', never-monotone-mode)")
     ap.add_argument("--restart-margins", default=None, help="margins of the restarts, e.g. '0.7,0.6'")
+    ap.add_argument("--coarse-start", type=float, default=None,
+                    help="start each cold solve from a cold solve on a grid this many times coarser "
+                         "(IpoptSettings.coarse_start; default 0: off)")
     ap.add_argument("--race", choices=("auto", "on", "off"), default="auto",
                     help="race the first two cold guesses in two processes (default: auto, see ocp/race.py)")
     a = ap.parse_args(argv)
@@ -172,6 +186,8 @@ def main(argv=None):
         SETTINGS_KW["guess_line"] = a.guess_line
     if a.mu_globalization is not None:
         SETTINGS_KW["mu_globalization"] = a.mu_globalization
+    if a.coarse_start is not None:
+        SETTINGS_KW["coarse_start"] = a.coarse_start
     if a.restart_margins is not None:
         SETTINGS_KW["restart_margins"] = tuple(float(v) for v in a.restart_margins.split(","))
     if SETTINGS_KW:

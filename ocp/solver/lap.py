@@ -106,6 +106,7 @@ class LapOCP:
         self._warm_solver = None
         self._warm_near_solver = None
         self._budget = None  # the cold solver with the restart budget, built on first need
+        self._coarse = None  # the coarse grid's OCP of IpoptSettings.coarse_start, built on first need
         self._racers: dict = {}  # the race's solvers, built on first need (see .race)
         self._race_board = None
         self._out_fun, self._out_keys = node_outputs(self.car)
@@ -274,9 +275,80 @@ class LapOCP:
         (:mod:`.race`); ``iter_count`` is then the winner's (plus those of any
         sequential attempts after a race that neither guess won).
         """
+        if self.ipopt.coarse_start and not self.free_design:
+            out = self._coarse_cold(theta, args)
+            if out is not None:
+                return out
+        return self._cold_sequence(theta, args)
+
+    def _cold_sequence(self, theta, args):
         return _race.cold_sequence(self.ipopt, args, lambda m: self.initial_guess(theta, friction_margin=m),
                                    self._racer, lambda: self._race_board, self._budget_solver, self.solver,
                                    f"on {self.track.name}", OK_STATUSES)
+
+    def coarse_ocp(self) -> "LapOCP | None":
+        """The lap on the coarse grid of ``IpoptSettings.coarse_start`` (built on first use; None
+        when the start is off or the coarse step would not be coarser than this grid's).
+
+        Its step is ``coarse_start`` times this grid's, at most L/50 (the coarsest grid allowed);
+        its track is this one with the curvature averaged over the coarse cells
+        (:class:`~.transfer.CellAveragedTrack`); the car, aero model, route, regularisation and
+        Ipopt settings are this OCP's, without the coarse start."""
+        factor = float(self.ipopt.coarse_start or 0.0)
+        if factor <= 1.0 or self.free_design:
+            return None
+        if self._coarse is None:
+            from dataclasses import replace
+
+            from winglap.ocp.solver.transfer import CellAveragedTrack
+
+            h = min(factor * float(self.tr.h), float(self.track.length) / 50)
+            if h <= 1.0001 * float(self.tr.h):
+                return None
+            self._coarse = LapOCP(CellAveragedTrack(self.track, h), h, self.model, self.car,
+                                  ipopt=replace(self.ipopt, coarse_start=0.0), reg=self.tr.reg,
+                                  aero_route="parameters" if self.parameter_route else "symbolic")
+        return self._coarse
+
+    def _coarse_cold(self, theta, args):
+        """The coarse start (``IpoptSettings.coarse_start``): the cold solve of :meth:`coarse_ocp`,
+        its solution carried onto this grid (:func:`~.transfer.transfer_warm`) and a warm solve
+        from it (the warm solver, with its budget ``warm_fallback_after``).  ``stats["attempts"]``
+        lists the coarse solve (``coarse_step``, its iterations on the coarse grid) and the fine
+        one; ``iter_count`` counts this grid's iterations only.  Where the coarse solve fails the
+        plain cold start follows, where the fine one does not converge within its budget as well
+        (its iterations added); None when there is no coarse grid."""
+        from winglap.ocp.solver.transfer import transfer_warm
+
+        coarse = self.coarse_ocp()
+        if coarse is None:
+            return None
+        rec = {"coarse_step": float(coarse.tr.h), "coarse_nodes": int(coarse.tr.N)}
+        ctr = coarse.tr
+        cargs = dict(args, lbx=ctr.lbx, ubx=ctr.ubx, lbg=ctr.lbg, ubg=ctr.ubg)  # the same parameter p
+        try:
+            csol, cstats = coarse._cold(theta, cargs)
+            status, c_it = cstats.get("return_status"), int(cstats.get("iter_count", 0))
+        except SolveError as e:
+            status, c_it = e.status, int(e.stats.get("iter_count", 0))
+        rec.update(status=status, iterations=c_it)
+        if status not in OK_STATUSES:
+            sol, stats = self._cold_sequence(theta, args)
+            stats["attempts"] = [rec] + list(stats["attempts"])
+            return sol, stats
+        rec["coarse_objective"] = float(csol["f"]) * ctr.T_ref
+        w = transfer_warm(coarse, Warm(*(np.array(csol[k]).ravel() for k in ("x", "lam_x", "lam_g"))), self)
+        solver = self._warm()
+        sol = solver(**dict(args, x0=w.x, lam_x0=w.lam_x, lam_g0=w.lam_g))
+        stats = dict(solver.stats())
+        fine = _race.attempt_record({"friction_margin": None, "start": "coarse solution"}, stats)
+        if stats.get("return_status") in OK_STATUSES:
+            stats.update(attempts=[rec, fine], iter_count=fine["iterations"])
+            return sol, stats
+        sol, stats = self._cold_sequence(theta, args)
+        stats["attempts"] = [rec, fine] + list(stats["attempts"])
+        stats["iter_count"] = int(stats["iter_count"]) + fine["iterations"]
+        return sol, stats
 
     def _racer(self, k: int, last: bool):
         """Race entry k's solver: the budget solver's options (no budget if ``last``) and an

@@ -46,6 +46,11 @@ class IpoptSettings:
     # fixed barrier when progress stalls, where cold lap solves sat for up to 200 iterations
     # (docs/solver.md, "The guess's line and the barrier's globalization")
     mu_globalization: str = "never-monotone-mode"
+    # cold starts from a coarse grid: solve the lap cold at coarse_start times the grid step (on the
+    # curvature averaged over the coarse cells), carry its primal-dual solution onto this grid and
+    # solve warm from it; the plain cold start if either does not converge within its budget
+    # (0: off; docs/solver.md, "The coarse start")
+    coarse_start: float = 0.0
     # warm starts: after this many iterations without convergence, solve cold instead (0: never)
     warm_fallback_after: int = 100
     # warm starts: from the tangential predictor (winglap.ocp.sensitivity.Tangent, the first-order update of

@@ -21,6 +21,8 @@ local optimum, 13 ms slower (docs/studies.md).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from winglap.ocp.nlp.layout import NODE_ROWS, NODE_VARS, N_STATES
@@ -36,6 +38,33 @@ def periodic_interp(s_from: np.ndarray, values: np.ndarray, s_to: np.ndarray, le
     v_ext = np.vstack([values, values[:1]])
     s_q = np.mod(np.asarray(s_to, float) - s_from[0], length) + s_from[0]
     return np.column_stack([np.interp(s_q, s_ext, v_ext[:, j]) for j in range(values.shape[1])])
+
+
+class CellAveragedTrack:
+    """A track as a grid of step ``h`` [m] sees it: the curvature at s is the mean of the track's
+    curvature over the cell [s - h/2, s + h/2] (the heading change across the cell over h), not
+    its value at s; everything else is the track's own.
+
+    The coarse grid of a coarse start (``IpoptSettings.coarse_start``) is built on it: sampled at
+    its nodes, the curvature of a chicane a few coarse steps long is aliased (on Monza at 9 and
+    12 m the coarse laps were 0.5 s below and 1.3 s above the 3 m lap), and the coarse solution
+    then starts the fine solve far from its optimum (docs/solver.md, "The coarse start")."""
+
+    def __init__(self, track, h: float):
+        self._track = track
+        self.h = float(h)
+        k = max(4, math.ceil(2 * self.h / float(track.ds)))  # about two samples per track point
+        self._offsets = (np.arange(k + 1) / k - 0.5) * self.h
+        self._weights = np.r_[0.5, np.ones(k - 1), 0.5] / k  # the trapezoid rule over the cell
+
+    def __getattr__(self, name):
+        return getattr(self._track, name)
+
+    def kappa_at(self, s) -> np.ndarray:
+        s = np.asarray(s, float)
+        L = float(self._track.length)
+        return sum(w * np.asarray(self._track.kappa_at(np.mod(s + o, L)), float)
+                   for o, w in zip(self._offsets, self._weights))
 
 
 def transfer_warm(src, warm: Warm, dst) -> Warm:
