@@ -253,7 +253,6 @@ def _writable_dir(path: str):
 
 def cmd_solve(args) -> None:
     from winglap.aero import get_model
-    from winglap.studies.lap_plots import plot_all
     from winglap.tracks import load_track
 
     from winglap.ocp.solver.lap import LapOCP
@@ -299,6 +298,8 @@ def cmd_solve(args) -> None:
     obj["build_wall_s"] = float(ocp.build_s)
     obj["compiled"] = bool(getattr(ocp, "compiled", False))
     if out is not None:
+        from winglap.studies.lap_plots import plot_all  # matplotlib: only for the plots (0.7 s)
+
         res.save(out / "lap.npz")
         plots = plot_all(res, track, out)
         obj["files"] = {"result": str(out / "lap.npz"), "summary": str(out / "lap.json"),
