@@ -88,3 +88,12 @@ def test_a_bad_mode_is_refused(monkeypatch):
     monkeypatch.setenv("WINGLAP_NODE_CODE", "jit")
     with pytest.raises(ValueError, match="WINGLAP_NODE_CODE='jit'"):
         node_code.node_code_mode()
+
+
+def test_the_c_export_does_not_call_the_compiled_node_functions(s3100, cache, tmp_path):
+    from winglap.ocp.export_c import export_c
+
+    export_c(tmp_path / "c", s3100, ds=10.0, models=("seed-incar",))
+    assert list(cache.glob("libwinglap_nodes_*.so"))  # the solve's node functions were compiled
+    code = "".join(p.read_text() for p in (tmp_path / "c").glob("*.c"))
+    assert "node_hess" in code and "wln_" not in code  # the export carries its own, not the library's

@@ -80,7 +80,9 @@ def export_c(out_dir: str | Path, track="synthetic-3100", ds: float = 2.0,
         ocp = LapOCP(trk, ds, nlp_model, car, aero_route="symbolic")  # theta (15) as the parameters
         if not ocp.hand_derivatives:
             raise ValueError(f"export_c: the NLP export needs a symbolic aero model, got {ocp.model.name!r}")
-        info = nlp_sources(ocp.tr, ocp.derivatives, out, space=ocp.space,
+        # CasADi's own derivative Functions (a solve's may call the compiled node functions,
+        # winglap.ocp.nlp.node_code, which the exported C could not link)
+        info = nlp_sources(ocp.tr, ocp.evaluators.casadi_derivatives, out, space=ocp.space,
                            title=f" of {trk.name} ({trk.length:.1f} m, ds {ds:g} m), aero {ocp.model.name}")
         written.update(lap_c=info["c"], lap_cs_h=info["h"])
         write_nlp_data(ocp, out, written, info)
