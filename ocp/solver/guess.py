@@ -6,8 +6,19 @@ driver model", Computers & Structures 86(13-14), 2008; A. Heilmeier et al., "Min
 trajectory planning and control for an autonomous race car", Vehicle System Dynamics 58(10),
 2020): the line through the track's width that bends least, which is close to the minimum-time
 line wherever the car is limited by its grip in the corners.
+
+The minimum-curvature line of a grid (0.5-1 s at 2000 nodes) is kept on disk,
+``$WINGLAP_CACHE_DIR/lines`` (default ``~/.cache/winglap/lines``), under the SHA-256 of its
+inputs (the curvature, the step, the bounds, CasADi's version): a later process with the same
+track, grid and car reads the same numbers instead of solving the QPs again.
 """
 from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
@@ -31,15 +42,60 @@ def minimum_curvature_offset(kappa: np.ndarray, h: float, n_lo: np.ndarray, n_hi
     ``n_lo`` <= n <= ``n_hi``, is solved as a box-constrained QP (periodic second
     differences; a sparse active-set QP).  ``relinearise`` more solves replace kappa by the
     curvature of the centre line bent to the last line (the line's exact curvature, :func:`line_geometry`, less its n'' term),
-    as the iterated minimum-curvature problem of Heilmeier et al. does.
+    as the iterated minimum-curvature problem of Heilmeier et al. does.  The result is kept on
+    disk under the hash of the inputs (the module's docstring).
     """
     kappa = np.asarray(kappa, float)
+    lo, hi = np.asarray(n_lo, float), np.asarray(n_hi, float)
+    path = _line_cache_file(kappa, h, lo, hi, relinearise)
+    try:
+        n = np.load(path, allow_pickle=False)
+        if n.shape == kappa.shape and np.all(np.isfinite(n)):
+            return n
+    except (OSError, ValueError):  # not cached yet, or an unreadable entry: solve it
+        pass
+    n = _minimum_curvature_offset(kappa, h, lo, hi, relinearise)
+    _store(path, n)
+    return n
+
+
+def _line_cache_file(kappa, h, lo, hi, relinearise) -> Path:
+    import casadi as ca
+
+    key = hashlib.sha256()
+    for a in (kappa, np.array([h, relinearise], float), lo, hi):
+        key.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    key.update(f"min-curvature 1, casadi {ca.__version__}".encode())
+    base = os.environ.get("WINGLAP_CACHE_DIR")
+    root = Path(base) / "lines" if base else Path.home() / ".cache" / "winglap" / "lines"
+    return root / f"{key.hexdigest()[:32]}.npy"
+
+
+_store_failed: list = []
+
+
+def _store(path: Path, n: np.ndarray) -> None:
+    """Write the line through a temporary file renamed into place; a cache that cannot be written
+    is said once on stderr (the solve goes on)."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".line-", suffix=".npy", dir=path.parent)
+        with os.fdopen(fd, "wb") as f:
+            np.save(f, n, allow_pickle=False)
+        os.replace(tmp, path)
+    except OSError as exc:
+        if not _store_failed:
+            _store_failed.append(path)
+            print(f"winglap: the minimum-curvature line is not cached ({path.parent}: {exc.strerror or exc})",
+                  file=sys.stderr, flush=True)
+
+
+def _minimum_curvature_offset(kappa, h, lo, hi, relinearise):
     N = kappa.size
     idx = np.arange(N)
     D2 = sp.csr_matrix((np.tile([1.0, -2.0, 1.0], N),
                         (np.repeat(idx, 3), np.stack([(idx - 1) % N, idx, (idx + 1) % N], 1).ravel())),
                        shape=(N, N)) / (h * h)
-    lo, hi = np.asarray(n_lo, float), np.asarray(n_hi, float)
     A = (D2 + sp.diags(kappa**2)).tocsc()
     # a trace of n^2 (a thousandth of what the curvature's own n term weighs): unique without curvature
     H = (A.T @ A + sp.eye(N) * (1e-3 * np.mean(kappa**4) + 1e-12 / h**4)).tocsc()
