@@ -1,11 +1,18 @@
 """The lap NLP's node functions compiled to C (winglap.ocp.nlp.node_code): the same numbers as
 CasADi's virtual machine to the bit, the cache, and the virtual machine where no compiler works."""
+import os
+import shutil
+
 import numpy as np
 import pytest
 
 from winglap.ocp.nlp import node_code
 from winglap.ocp.nlp.derivatives import nlp_derivative_builder
 from winglap.ocp.solver.lap import IpoptSettings, LapOCP
+
+
+needs_cc = pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc").split()[0]) is None,
+                              reason="needs the system C compiler ($CC, default gcc)")
 
 
 def _outs(r):
@@ -27,6 +34,7 @@ def _is_compiled(d: dict) -> bool:
         f.is_a("External") for f in d["hess_lag"].find_functions())
 
 
+@needs_cc
 def test_compiled_node_functions_equal_the_virtual_machine_bit_for_bit(s3100, cache):
     ocp = LapOCP(s3100, ds=10.0, ipopt=IpoptSettings(threads=1))
     build = nlp_derivative_builder(ocp.tr, ocp.car)
@@ -47,6 +55,7 @@ def test_compiled_node_functions_equal_the_virtual_machine_bit_for_bit(s3100, ca
                 np.testing.assert_array_equal(u, v, err_msg=k)
 
 
+@needs_cc
 def test_a_solve_is_the_same_compiled_or_not(s3100, cache, monkeypatch):
     runs = {}
     for mode in ("vm", "compiled"):
@@ -64,6 +73,7 @@ def test_a_solve_is_the_same_compiled_or_not(s3100, cache, monkeypatch):
     np.testing.assert_array_equal(a0.dT_dtheta, b0.dT_dtheta)
 
 
+@needs_cc
 def test_the_cache_is_reused_without_the_compiler(s3100, cache, monkeypatch, capsys):
     ocp = LapOCP(s3100, ds=10.0, ipopt=IpoptSettings(threads=1))
     assert _is_compiled(nlp_derivative_builder(ocp.tr, ocp.car)(1, "compiled"))
@@ -90,6 +100,7 @@ def test_a_bad_mode_is_refused(monkeypatch):
         node_code.node_code_mode()
 
 
+@needs_cc
 def test_the_c_export_does_not_call_the_compiled_node_functions(s3100, cache, tmp_path):
     from winglap.ocp.export_c import export_c
 
