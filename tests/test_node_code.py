@@ -108,3 +108,17 @@ def test_the_c_export_does_not_call_the_compiled_node_functions(s3100, cache, tm
     assert list(cache.glob("libwinglap_nodes_*.so"))  # the solve's node functions were compiled
     code = "".join(p.read_text() for p in (tmp_path / "c").glob("*.c"))
     assert "node_hess" in code and "wln_" not in code  # the export carries its own, not the library's
+
+
+@needs_cc
+def test_the_simultaneous_nlp_compiled_equals_the_virtual_machine_bit_for_bit(s3100, cache):
+    free = LapOCP(s3100, ds=10.0, free_design=True, ipopt=IpoptSettings(threads=1))
+    build = nlp_derivative_builder(free.tr, free.car)
+    vm, comp = build(1, "vm"), build(2, "compiled")
+    assert _is_compiled(comp) and not _is_compiled(vm)
+    rng = np.random.default_rng(4)
+    x = rng.uniform(0.1, 0.9, free.tr.nx)
+    lam = rng.standard_normal(free.tr.nlp["g"].shape[0])
+    for k, args in (("grad_f", (x, [])), ("jac_g", (x, [])), ("hess_lag", (x, [], 0.7, lam))):
+        for u, v in zip(_outs(vm[k](*args)), _outs(comp[k](*args))):
+            np.testing.assert_array_equal(u, v, err_msg=f"free design {k}")

@@ -401,6 +401,17 @@ def _free_design_builder(tr: Transcription, car) -> Callable[[int], dict]:
     H = ca.sparsity_cast(ca.vertcat(*hvals)[permH.tolist()], spH)
     hess_lag = A.function("nlp_hess_l", [x, p, lam_f, lam_g], [H],
                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-    # (its node functions stay in the virtual machine: node_code is accepted and not used)
-    return lambda threads=1, node_code=None: {"grad_f": grad_f(threads), "jac_g": jac_g(threads),
-                                              "hess_lag": hess_lag(threads)}
+    compiled: dict = {}
+
+    def build(threads: int = 1, node_code: str | None = None) -> dict:
+        """The derivative set on ``threads`` threads; ``node_code`` "compiled" or "vm" (default:
+        :func:`~winglap.ocp.nlp.node_code.node_code_mode`)."""
+        nd_ = None
+        if (node_code or node_code_mode()) != "vm":
+            if "nodes" not in compiled:
+                fs = [f_grad, f_jac, f_hess]
+                ext = compiled_node_functions(fs)
+                compiled["nodes"] = None if ext is None else {f.name(): e for f, e in zip(fs, ext)}
+            nd_ = compiled["nodes"]
+        return {"grad_f": grad_f(threads, nd_), "jac_g": jac_g(threads, nd_), "hess_lag": hess_lag(threads, nd_)}
+    return build
