@@ -10,14 +10,14 @@ the compile.
 from __future__ import annotations
 
 import functools
-import os
 from pathlib import Path
+
+from winglap.cache import cache_dir
 
 
 def jax_cache_dir() -> Path:
     """``$WINGLAP_CACHE_DIR/jax`` if that variable is set, else ``~/.cache/winglap/jax``."""
-    base = os.environ.get("WINGLAP_CACHE_DIR")
-    return (Path(base) if base else Path("~/.cache/winglap").expanduser()) / "jax"
+    return cache_dir("jax")
 
 
 @functools.lru_cache(maxsize=None)

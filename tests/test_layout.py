@@ -29,7 +29,7 @@ SETUPTOOLS = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setup
 BARE = ("ocp", "aero", "tracks", "studies")
 LAYERS = {"winglap.tracks": 0, "winglap.aero": 0, "winglap.ocp": 1, "winglap.studies": 2}
 COMMAND_LINE_LAYER = 3  # winglap.cli, winglap.__main__ and the rest of winglap/
-BASE = ("winglap", "winglap._lazy", "winglap.progress", "winglap.blas")
+BASE = ("winglap", "winglap._lazy", "winglap.progress", "winglap.blas", "winglap.cache")
 BASE_LAYER = -1
 
 

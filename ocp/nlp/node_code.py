@@ -14,8 +14,9 @@ loaded with ``casadi.external``; the assembly stays CasADi's.
   machine's to the bit (tested), and so do the solves.
 * **Cache.** The library's name is the SHA-256 of its C source (and CasADi's version), in
   ``$WINGLAP_CACHE_DIR/nodes`` (default ``~/.cache/winglap/nodes``): a transcription with the
-  same car, grid step, reference lap time and regularisation reuses it without the compiler.  A build goes to a temporary file
-  renamed into place, so parallel processes never load half-written libraries.
+  same car, grid step, reference lap time and regularisation reuses it without the compiler.
+  A build goes to a temporary file renamed into place, so parallel processes never load
+  half-written libraries.
 * **Without a compiler** (or with ``WINGLAP_NODE_CODE=vm``) the virtual machine evaluates the
   node functions, as before; a compiler that is missing or fails is said once per process on
   stderr, with its message; nothing else changes.
@@ -30,7 +31,9 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["MODES", "compiled_node_functions", "node_code_mode"]
+from winglap.cache import cache_dir
+
+__all__ = ["MODES", "compiled_node_functions", "node_code_mode", "node_table"]
 
 #: ``WINGLAP_NODE_CODE``: "compiled" (the default) or "vm"
 MODES = ("compiled", "vm")
@@ -44,11 +47,6 @@ def node_code_mode() -> str:
     if mode not in MODES:
         raise ValueError(f"WINGLAP_NODE_CODE={mode!r}: expected one of {', '.join(MODES)}")
     return mode
-
-
-def _cache_root() -> Path:
-    base = os.environ.get("WINGLAP_CACHE_DIR")
-    return Path(base) / "nodes" if base else Path.home() / ".cache" / "winglap" / "nodes"
 
 
 def _note_once(msg: str) -> None:
@@ -80,6 +78,22 @@ def _build(source: str, lib: Path) -> None:
         os.replace(out, lib)
 
 
+def node_table(functions: list):
+    """``node_code -> {name: compiled external} | None`` for the derivative builders: None for
+    "vm" (the default from :func:`node_code_mode` when ``node_code`` is None) or where no compiler
+    works; the library compiled, or read from the cache, on the first call that asks for it."""
+    compiled: dict = {}
+
+    def table(node_code: str | None = None) -> dict | None:
+        if (node_code or node_code_mode()) == "vm":
+            return None
+        if "nodes" not in compiled:
+            ext = compiled_node_functions(functions)
+            compiled["nodes"] = None if ext is None else {f.name(): e for f, e in zip(functions, ext)}
+        return compiled["nodes"]
+    return table
+
+
 def compiled_node_functions(functions: list) -> list | None:
     """``functions`` (SX Functions with distinct names) as externals of one compiled library,
     in their order, or None where the node functions stay in the virtual machine
@@ -91,17 +105,16 @@ def compiled_node_functions(functions: list) -> list | None:
     key = hashlib.sha256((ca.__version__ + "\n" + _generate(functions)).encode()).hexdigest()[:24]
     # the library's symbols carry the key: a process may load several of these libraries and the
     # C export's, whose functions have the same base names (a shared symbol would bind to the first)
-    renamed = [ca.Function(f"wln_{key}_{f.name()}", f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out())
-               for f in functions]
-    source = _generate(renamed)
-    lib = _cache_root() / f"libwinglap_nodes_{key}.so"
-    names = [f.name() for f in renamed]
+    names = [f"wln_{key}_{f.name()}" for f in functions]
+    lib = cache_dir("nodes") / f"libwinglap_nodes_{key}.so"
     if str(lib) in _loaded:
         ext = _loaded[str(lib)]
         return [ext[n] for n in names]
     try:
         if not lib.exists():
-            _build(source, lib)
+            renamed = [ca.Function(n, f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out())
+                       for n, f in zip(names, functions)]
+            _build(_generate(renamed), lib)
         ext = {n: ca.external(n, str(lib)) for n in names}
     except CompilerError as exc:
         _note_once(f"the lap's node functions are evaluated in CasADi's virtual machine "

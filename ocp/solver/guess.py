@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from winglap.cache import cache_dir
 from winglap.ocp.car import vehicle
 from winglap.ocp.car.params import CarParams
 from winglap.ocp.car.qss import qss_lap
@@ -66,9 +67,7 @@ def _line_cache_file(kappa, h, lo, hi, relinearise) -> Path:
     for a in (kappa, np.array([h, relinearise], float), lo, hi):
         key.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
     key.update(f"min-curvature 1, casadi {ca.__version__}".encode())
-    base = os.environ.get("WINGLAP_CACHE_DIR")
-    root = Path(base) / "lines" if base else Path.home() / ".cache" / "winglap" / "lines"
-    return root / f"{key.hexdigest()[:32]}.npy"
+    return cache_dir("lines") / f"{key.hexdigest()[:32]}.npy"
 
 
 _store_failed: list = []
@@ -77,6 +76,7 @@ _store_failed: list = []
 def _store(path: Path, n: np.ndarray) -> None:
     """Write the line through a temporary file renamed into place; a cache that cannot be written
     is said once on stderr (the solve goes on)."""
+    tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=".line-", suffix=".npy", dir=path.parent)
@@ -84,6 +84,8 @@ def _store(path: Path, n: np.ndarray) -> None:
             np.save(f, n, allow_pickle=False)
         os.replace(tmp, path)
     except OSError as exc:
+        if tmp is not None and os.path.exists(tmp):  # a write that failed half-way leaves nothing
+            os.unlink(tmp)
         if not _store_failed:
             _store_failed.append(path)
             print(f"winglap: the minimum-curvature line is not cached ({path.parent}: {exc.strerror or exc})",

@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING
 import casadi as ca
 import numpy as np
 
+from winglap.cache import cache_dir
 from winglap.ocp.export_c.compiler import compile_shared, compiler_command
 from winglap.ocp.export_c.functions import nlp_sources
 from winglap.ocp.export_c.ports import GENERATOR_VERSION, PREFIX
@@ -56,8 +57,7 @@ SOURCES = ("winglap.ocp.nlp", "winglap.ocp.car", "winglap.ocp.export_c", "wingla
 
 def default_cache_dir() -> Path:
     """``$WINGLAP_CACHE_DIR/compiled`` if set, else ``~/.cache/winglap/compiled``."""
-    base = os.environ.get("WINGLAP_CACHE_DIR")
-    return Path(base) / "compiled" if base else Path.home() / ".cache" / "winglap" / "compiled"
+    return cache_dir("compiled")
 
 
 def winglap_version() -> str:
