@@ -34,7 +34,7 @@ import numpy as np
 from winglap.ocp.nlp.layout import (CONTROL_VARS, DELTA, FX, N_CAR_AERO, N_PATH, N_STATES, NODE_ROWS,
                                     NODE_VARS, PATH_ROWS, STATE_VARS, U_SCALE, X_SCALE, design_offset,
                                     n_rows, n_variables, row_index, var_index)
-from winglap.ocp.nlp.node_code import compiled_node_functions, node_code_mode
+from winglap.ocp.nlp.node_code import node_table
 from winglap.ocp.nlp.transcription import Transcription, node_function
 
 #: entries of a node's Jacobian blocks: the defects' (states x variables) and the path rows'
@@ -201,17 +201,7 @@ def nlp_derivative_builder(tr: Transcription, car) -> Callable[[int], dict]:
             Lpp = Lpp + La_sum[i] * ca.hessian(aero_p[i], p)[0]
         return ca.Function("nlp_dpp", [w, p, lam_f, lam_g], [Lpp], ["x", "p", "lam_f", "lam_g"], ["Lpp"])
 
-    compiled: dict = {}
-
-    def nodes(node_code: str | None) -> dict | None:
-        """The compiled node functions by name (None: the virtual machine's), compiled once."""
-        if (node_code or node_code_mode()) == "vm":
-            return None
-        if "nodes" not in compiled:
-            fs = [f_grad, f_jac, f_hess, Lk_a]
-            ext = compiled_node_functions(fs)
-            compiled["nodes"] = None if ext is None else {f.name(): e for f, e in zip(fs, ext)}
-        return compiled["nodes"]
+    nodes = node_table([f_grad, f_jac, f_hess, Lk_a])
 
     def build(threads: int = 1, node_code: str | None = None) -> dict:
         """The derivative set on ``threads`` threads; ``node_code`` "compiled" or "vm" (default:
@@ -401,17 +391,11 @@ def _free_design_builder(tr: Transcription, car) -> Callable[[int], dict]:
     H = ca.sparsity_cast(ca.vertcat(*hvals)[permH.tolist()], spH)
     hess_lag = A.function("nlp_hess_l", [x, p, lam_f, lam_g], [H],
                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-    compiled: dict = {}
+    nodes = node_table([f_grad, f_jac, f_hess])
 
     def build(threads: int = 1, node_code: str | None = None) -> dict:
         """The derivative set on ``threads`` threads; ``node_code`` "compiled" or "vm" (default:
         :func:`~winglap.ocp.nlp.node_code.node_code_mode`)."""
-        nd_ = None
-        if (node_code or node_code_mode()) != "vm":
-            if "nodes" not in compiled:
-                fs = [f_grad, f_jac, f_hess]
-                ext = compiled_node_functions(fs)
-                compiled["nodes"] = None if ext is None else {f.name(): e for f, e in zip(fs, ext)}
-            nd_ = compiled["nodes"]
-        return {"grad_f": grad_f(threads, nd_), "jac_g": jac_g(threads, nd_), "hess_lag": hess_lag(threads, nd_)}
+        nd = nodes(node_code)
+        return {"grad_f": grad_f(threads, nd), "jac_g": jac_g(threads, nd), "hess_lag": hess_lag(threads, nd)}
     return build
