@@ -439,6 +439,8 @@ def _active_summary(res, space, zones_from: str, solve_wall: float, build_wall: 
 
 
 def _active_text(d: dict) -> str:
+    from winglap.ocp.active.lap import FIXED_FROM_ACTIVE
+
     c, o = d["car_aero"]["closed"], d["car_aero"]["open"]
     wc, wo = d["wing"]["closed"], d["wing"]["open"]
     if d["fixed_lap_time_s"] is None:
@@ -454,7 +456,7 @@ def _active_text(d: dict) -> str:
     lines = head + [
         f"  (aero {d['aero_model']}, ds {d['ds_m']:.2f} m, {d['n_nodes']} nodes; Ipopt {d['status']}, "
         f"{d['iterations']} iterations" + "".join(f", the fixed lap {a['iterations']} more" for a in d["attempts"]
-                                                  if a.get("phase") == "fixed wing, warm from the active lap") + ")",
+                                                  if a.get("phase") == FIXED_FROM_ACTIVE) + ")",
         f"activation zones ({d['zones_from']}): {zones}",
         f"the flap opens (mode > 0.5) at s = {opened}",
         f"opening {d['flap_open_deg']:g} deg; actuation {d['t_act_s']:g} s closed to open ({d['t_act_from']})"

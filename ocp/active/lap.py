@@ -41,7 +41,10 @@ from winglap.ocp.solver.guess import quasi_steady_guess
 from winglap.ocp.solver.lap import LapOCP
 from winglap.ocp.solver.settings import OK_STATUSES, WARM_MUMPS, IpoptSettings, SolveError, Warm
 
-__all__ = ["ActiveLapOCP", "ActiveLapResult"]
+__all__ = ["FIXED_FROM_ACTIVE", "ActiveLapOCP", "ActiveLapResult"]
+
+#: the ``phase`` of the attempt record of the fixed lap that ``solve(fixed=True)`` adds
+FIXED_FROM_ACTIVE = "fixed wing, warm from the active lap"
 
 #: The mode in the zones of the direct cold start's guess.  Measured on four tracks (iterations
 #: from the 0.9 friction-margin guess, mode 0 / 0.5 in the zones): synthetic-3100 ds 2: 31 / 34;
@@ -145,6 +148,20 @@ class ActiveLapResult:
                 "solve_wall_s": self.solve_wall_s,
                 "design": dict(zip(self.design_names, self.design.tolist())),
                 "dT_dtheta": dict(zip(self.design_names, self.dT_dtheta.tolist()))}
+
+
+def _fixed_rows(N: int) -> tuple[np.ndarray, np.ndarray]:
+    """(node, kind) of every row of the fixed-wing lap NLP on N nodes, in its order."""
+    return np.repeat(np.arange(N), NODE_ROWS), np.tile(np.arange(NODE_ROWS), N)
+
+
+def _row_multipliers(lam_g, src_rows, dst_rows) -> np.ndarray:
+    """The multipliers ``lam_g`` of rows ``src_rows`` = (node, kind) on the rows ``dst_rows``: the
+    same (node, kind) row's, 0 where the source has no such row."""
+    lookup = dict(zip(zip(np.asarray(src_rows[0]).tolist(), np.asarray(src_rows[1]).tolist()),
+                      np.asarray(lam_g, float)))
+    return np.array([lookup.get(key, 0.0) for key in zip(np.asarray(dst_rows[0]).tolist(),
+                                                           np.asarray(dst_rows[1]).tolist())])
 
 
 def _zone_list(track, zones):
@@ -287,12 +304,8 @@ class ActiveLapOCP:
         LX[:nv_src] = np.asarray(warm.lam_x, float)[: nv_src * N].reshape(nv_src, N, order="F")
         X[MODE] = np.minimum(X[MODE], tr.mask)
         LX[MODE] = np.where(tr.mask > 0, LX[MODE], 0.0)
-        if fixed_wing:
-            src_node, src_kind = np.repeat(np.arange(N), NODE_ROWS), np.tile(np.arange(NODE_ROWS), N)
-        else:
-            src_node, src_kind = src.row_node, src.row_kind
-        lookup = dict(zip(zip(src_node.tolist(), src_kind.tolist()), np.asarray(warm.lam_g, float)))
-        lam_g = np.array([lookup.get(key, 0.0) for key in zip(tr.row_node.tolist(), tr.row_kind.tolist())])
+        src_rows = _fixed_rows(N) if fixed_wing else (src.row_node, src.row_kind)
+        lam_g = _row_multipliers(warm.lam_g, src_rows, (tr.row_node, tr.row_kind))
         return Warm(X.ravel(order="F"), LX.ravel(order="F"), lam_g, None)
 
     def closed_warm(self, warm: Warm) -> Warm:
@@ -301,9 +314,7 @@ class ActiveLapOCP:
         tr, N = self.tr, self.tr.N
         X = np.asarray(warm.x, float).reshape(NODE_VARS_ACTIVE, N, order="F")[:NODE_VARS]
         LX = np.asarray(warm.lam_x, float).reshape(NODE_VARS_ACTIVE, N, order="F")[:NODE_VARS]
-        lookup = dict(zip(zip(tr.row_node.tolist(), tr.row_kind.tolist()), np.asarray(warm.lam_g, float)))
-        keys = zip(np.repeat(np.arange(N), NODE_ROWS).tolist(), np.tile(np.arange(NODE_ROWS), N).tolist())
-        lam_g = np.array([lookup.get(key, 0.0) for key in keys])
+        lam_g = _row_multipliers(warm.lam_g, (tr.row_node, tr.row_kind), _fixed_rows(N))
         return Warm(X.ravel(order="F"), LX.ravel(order="F"), lam_g, None)
 
     # -- solve ---------------------------------------------------------------------------------------
@@ -367,11 +378,11 @@ class ActiveLapOCP:
             try:
                 rf = self.fixed.solve(theta[:N_WING], warm=self.closed_warm(self._last))
             except SolveError as exc:
-                entry = {"phase": "fixed wing, warm from the active lap", "status": f"failed: {exc.status}",
+                entry = {"phase": FIXED_FROM_ACTIVE, "status": f"failed: {exc.status}",
                          "iterations": int(exc.stats.get("iter_count", 0))}
             else:
                 self._fixed_result = rf
-                entry = {"phase": "fixed wing, warm from the active lap", "status": rf.status,
+                entry = {"phase": FIXED_FROM_ACTIVE, "status": rf.status,
                          "iterations": rf.iterations, "wall_s": rf.solve_wall_s + rf.gradient_wall_s}
             stats = dict(stats, attempts=list(stats.get("attempts", [])) + [entry])
         return self._result(x, p, theta, Jw.T @ dT_dp, Jw.T @ dJ_dp, dT_dp, stats, wall, grad_wall,
