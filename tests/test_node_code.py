@@ -10,13 +10,11 @@ from winglap.ocp.nlp import node_code
 from winglap.ocp.nlp.derivatives import nlp_derivative_builder
 from winglap.ocp.solver.lap import IpoptSettings, LapOCP
 
+from derivative_sets import assert_same_bits, probes
+
 
 needs_cc = pytest.mark.skipif(shutil.which(os.environ.get("CC", "gcc").split()[0]) is None,
                               reason="needs the system C compiler ($CC, default gcc)")
-
-
-def _outs(r):
-    return [np.array(v.nonzeros()) for v in (r if isinstance(r, (list, tuple)) else [r])]
 
 
 @pytest.fixture
@@ -41,18 +39,7 @@ def test_compiled_node_functions_equal_the_virtual_machine_bit_for_bit(s3100, ca
     vm, comp, comp2 = build(1, "vm"), build(1, "compiled"), build(2, "compiled")
     assert _is_compiled(comp) and not _is_compiled(vm)
     assert len(list(cache.glob("libwinglap_nodes_*.so"))) == 1
-    rng = np.random.default_rng(3)
-    x = ocp.initial_guess(ocp.space.baseline) + 0.01 * rng.standard_normal(ocp.tr.nx)
-    p = ocp.space.baseline
-    lam = rng.standard_normal(ocp.tr.nlp["g"].shape[0])
-    for k, args in (("grad_f", (x, p)), ("jac_g", (x, p)), ("hess_lag", (x, p, 0.7, lam)),
-                    ("_dp", (x, p, 0.7, lam))):
-        a = _outs(vm[k](*args))
-        for other in (comp, comp2):
-            b = _outs(other[k](*args))
-            assert len(a) == len(b) > 0
-            for u, v in zip(a, b):
-                np.testing.assert_array_equal(u, v, err_msg=k)
+    assert_same_bits(vm, [comp, comp2], probes(ocp, 3))
 
 
 @needs_cc
@@ -116,9 +103,4 @@ def test_the_simultaneous_nlp_compiled_equals_the_virtual_machine_bit_for_bit(s3
     build = nlp_derivative_builder(free.tr, free.car)
     vm, comp = build(1, "vm"), build(2, "compiled")
     assert _is_compiled(comp) and not _is_compiled(vm)
-    rng = np.random.default_rng(4)
-    x = rng.uniform(0.1, 0.9, free.tr.nx)
-    lam = rng.standard_normal(free.tr.nlp["g"].shape[0])
-    for k, args in (("grad_f", (x, [])), ("jac_g", (x, [])), ("hess_lag", (x, [], 0.7, lam))):
-        for u, v in zip(_outs(vm[k](*args)), _outs(comp[k](*args))):
-            np.testing.assert_array_equal(u, v, err_msg=f"free design {k}")
+    assert_same_bits(vm, [comp], probes(free, 4), "free design ")

@@ -8,35 +8,21 @@ from winglap.blas import blas_threads, openblas_handles
 from winglap.ocp.nlp.derivatives import nlp_derivative_builder
 from winglap.ocp.solver.lap import WARM_MUMPS, IpoptSettings, LapOCP
 
-
-def _outs(r):
-    return [np.array(v.nonzeros()) for v in (r if isinstance(r, (list, tuple)) else [r])]
+from derivative_sets import assert_same_bits, probes
 
 
 def test_threaded_node_evaluations_equal_the_serial_ones_bit_for_bit(s3100):
     ocp = LapOCP(s3100, ds=10.0, ipopt=IpoptSettings(threads=1))
     build = nlp_derivative_builder(ocp.tr, ocp.car)
     d1, d3 = build(1), build(3)
-    rng = np.random.default_rng(2)
-    x = ocp.initial_guess(ocp.space.baseline) + 0.01 * rng.standard_normal(ocp.tr.nx)
-    p = ocp.space.baseline
-    lam = rng.standard_normal(ocp.tr.nlp["g"].shape[0])
-    for k, args in (("grad_f", (x, p)), ("jac_g", (x, p)), ("hess_lag", (x, p, 0.7, lam)),
-                    ("_dp", (x, p, 0.7, lam))):
-        a, b = _outs(d1[k](*args)), _outs(d3[k](*args))
-        assert len(a) == len(b) > 0
-        for u, v in zip(a, b):
-            np.testing.assert_array_equal(u, v, err_msg=k)
+    points = probes(ocp, 2)
+    assert_same_bits(d1, [d3], points)
+    x, p, _, lam = dict(points)["hess_lag"]
     np.testing.assert_array_equal(np.array(d1["_dpp"](x, p, 0.7, lam)), np.array(d3["_dpp"](x, p, 0.7, lam)))
     # the simultaneous NLP (the design as variables) too
     free = LapOCP(s3100, ds=10.0, free_design=True, ipopt=IpoptSettings(threads=1))
     build = nlp_derivative_builder(free.tr, free.car)
-    f1, f2 = build(1), build(2)
-    xf = rng.uniform(0.1, 0.9, free.tr.nx)
-    lamf = rng.standard_normal(free.tr.nlp["g"].shape[0])
-    for k, args in (("grad_f", (xf, [])), ("jac_g", (xf, [])), ("hess_lag", (xf, [], 0.7, lamf))):
-        for u, v in zip(_outs(f1[k](*args)), _outs(f2[k](*args))):
-            np.testing.assert_array_equal(u, v, err_msg=f"free design {k}")
+    assert_same_bits(build(1), [build(2)], probes(free, 2), "free design ")
 
 
 def test_threads_do_not_change_the_warm_re_solve(s3100):
