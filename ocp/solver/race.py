@@ -214,6 +214,9 @@ def race(entries, args, board: Board, ok_statuses, poll_s: float = 0.005, stall_
     procs, conns = {}, {}
     results: list = [None] * len(entries)
     best = None  # (iterations, index) of the best converged entry so far
+    # entry 0's guess before the forks: what the guesses share (the transcription's
+    # minimum-curvature line) is then made once, here, and the workers inherit it
+    x0 = entries[0][1]()
     try:
         for i in range(1, len(entries)):
             solver, guess, _ = entries[i]
@@ -225,7 +228,7 @@ def race(entries, args, board: Board, ok_statuses, poll_s: float = 0.005, stall_
             send.close()
             procs[i], conns[i] = p, recv
         # entry 0 here: no fork or transfer for the first guess, which wins most races
-        sol, stats = _solve(entries[0][0], args, entries[0][1])
+        sol, stats = _solve(entries[0][0], args, lambda: x0)
         attempt = attempt_record(entries[0][2], stats)
         if attempt["status"] in ok_statuses:
             board.finals[0] = attempt["iterations"]
