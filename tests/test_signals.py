@@ -60,9 +60,14 @@ def _wait_for(proc: subprocess.Popen, text: str, timeout: float = 120.0) -> str:
 @pytest.mark.parametrize("sig, code, word", [(signal.SIGINT, 130, "interrupted"),
                                              (signal.SIGTERM, 143, "terminated")])
 def test_a_signal_during_a_raced_cold_solve_stops_it_at_once_and_kills_the_worker(sig, code, word):
-    proc = _start("solve", "--track", "synthetic-3100", "--ds", "1", "--json")
+    # ds 0.5: a solve of tens of seconds, still running when the signal comes whatever the caches
+    # hold (at ds 1 a solve with the line cached and the node functions compiled ends in about 3 s)
+    proc = _start("solve", "--track", "synthetic-3100", "--ds", "0.5", "--json")
     _wait_for(proc, "winglap solve:")
-    time.sleep(3.0)  # inside Ipopt, the raced worker forked
+    t_wait = time.monotonic()  # inside Ipopt once the raced worker is forked (after the first guess)
+    while not _children(proc.pid) and time.monotonic() - t_wait < 60.0 and proc.poll() is None:
+        time.sleep(0.1)
+    time.sleep(1.0)
     workers = _children(proc.pid)
     t0 = time.monotonic()
     proc.send_signal(sig)
@@ -77,7 +82,7 @@ def test_a_signal_during_a_raced_cold_solve_stops_it_at_once_and_kills_the_worke
 
 @pytest.mark.parametrize("delay", [0.5, 1.5])
 def test_ctrl_c_during_start_up_prints_no_traceback(delay):
-    proc = _start("solve", "--track", "synthetic-3100", "--ds", "4")
+    proc = _start("solve", "--track", "synthetic-3100", "--ds", "1")  # about 5 s: still running at the signal
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)
