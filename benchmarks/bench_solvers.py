@@ -50,14 +50,14 @@ IPOPT_CANDIDATES = {
     "loqo": ("adaptive barrier with the LOQO oracle (no extra probing solves)", {"mu_oracle": "loqo"}),
     "probing": ("adaptive barrier with the probing oracle", {"mu_oracle": "probing"}),
     "monotone": ("monotone (Fiacco-McCormick) barrier", {"mu_strategy": "monotone"}),
-    "vm-nodes": ("today's options, the node functions in CasADi's virtual machine (WINGLAP_NODE_CODE=vm) "
+    "vm-nodes": ("the default options, the node functions in CasADi's virtual machine (WINGLAP_NODE_CODE=vm) "
                  "instead of compiled", {}),
     "no-refinement": ("no forced iterative refinement of each KKT solve (min_refinement_steps 0: "
                       "refined only when the residual ratio asks for it)", {"min_refinement_steps": 0}),
 }
 #: the same options on the NLP compiled to C (winglap.ocp.solver.compiled; built once, cached)
 COMPILED = {
-    "compiled": ("the NLP compiled to C, today's options", {}),
+    "compiled": ("the NLP compiled to C, the default options", {}),
     "compiled-no-refinement": ("the NLP compiled to C, min_refinement_steps 0", {"min_refinement_steps": 0}),
 }
 FATROP = {
