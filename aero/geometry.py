@@ -30,6 +30,7 @@ import numpy as np
 
 from . import vlm
 from .design import REAR_WING, DesignSpace
+from .vlm.wing import ENDPLATE_MARGIN_X, ENDPLATE_MARGIN_Z
 
 GURNEY_MIN_M = 1e-4  # m: a Gurney lower than this (a fifth of the thinnest trailing edge) is left out
 
@@ -55,8 +56,8 @@ class WingGeometry:
     clearance: float = vlm.H_CLEARANCE
     endplate_thickness: float = 0.010
     gurney_thickness: float = 0.001
-    endplate_margin_x: tuple[float, float] = (0.10, 0.10)
-    endplate_margin_z: tuple[float, float] = (0.25, 0.35)
+    endplate_margin_x: tuple[float, float] = ENDPLATE_MARGIN_X
+    endplate_margin_z: tuple[float, float] = ENDPLATE_MARGIN_Z
     n_chord: int = 24
     n_span: int = 17
     n_height: int = 9

@@ -37,7 +37,8 @@ from winglap.aero.vlm.layout import Panelling
 from winglap.aero.vlm.ops import TWO_PI, _Ops
 from winglap.aero.vlm.section import _section_system
 from winglap.aero.vlm.solver import lattice
-from winglap.aero.vlm.wing import CHORD_FRACTIONS, DEFAULT_PANELLING, H_CLEARANCE, wing_elements, wing_planform
+from winglap.aero.vlm.wing import (CHORD_FRACTIONS, DEFAULT_PANELLING, H_CLEARANCE, endplate_friction_area,
+                                   wing_elements, wing_endplate, wing_planform)
 
 #: Reference speed of the section Reynolds numbers [m/s]: 60 m/s (216 km/h), a medium-speed
 #: corner, where the rear wing's downforce is worth most lap time.
@@ -159,8 +160,9 @@ class ViscousModel(AeroModel):
 
     def __init__(self, panelling: Panelling = DEFAULT_PANELLING, clearance: float = H_CLEARANCE,
                  installation: inst.Installation = inst.DEFAULT, v_ref: float = V_REF,
-                 model_size: str = MODEL_SIZE, dumping: bool = False):
+                 model_size: str = MODEL_SIZE, dumping: bool = False, endplates: bool = True):
         self.panelling = panelling
+        self.endplates = endplates
         self.dumping = dumping
         self.clearance = clearance
         self.installation = installation
@@ -174,7 +176,8 @@ class ViscousModel(AeroModel):
         flow) and dynamic-pressure ratio ``q_ratio``: (LatticeResult, CDpA, cases)."""
         ns = self.panelling.n_span
         els = wing_elements(d, camber=(CAMBER,) * 3, gurney=False, incidence_offset=-flow_angle)
-        plan = wing_planform(d, self.clearance)
+        plate = wing_endplate(d, els) if self.endplates else None
+        plan = wing_planform(d, self.clearance, plate)
         chord = d["chord"]
         chords = [f * chord for f in CHORD_FRACTIONS]
         cos_sw = xp.cos(plan.sweep)
@@ -188,6 +191,9 @@ class ViscousModel(AeroModel):
         res, cdpa, info = coupled_lattice(els, plan, self.panelling, kulfans, Re, trip, shift, self.model_size,
                                           dumping=self.dumping)
         cdpa = cdpa + gurney_drag(d["gurney_mm"]) * sum(chords) * d["span"]
+        if plate is not None:
+            info["endplate_CDA"] = endplate_friction_area(d, plate, speed, NU_AIR)
+            cdpa = cdpa + info["endplate_CDA"]
         info.update(chords=chords, Re=Re)
         return res, cdpa, info
 

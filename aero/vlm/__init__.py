@@ -48,8 +48,9 @@ The model
   leading-edge radius) on the element planform (sum of element chords) x span;
   the Gurney's lift increment 0.04 (gurney_mm / 10) as a zero-lift-angle shift
   of every section (divided by a0 = 2 pi); the endplate cambers as the factor
-  1 + 0.6 (camber_1 + camber_2) dividing the induced drag.  The lattice itself
-  has free tips (no endplate panels).
+  1 + 0.6 (camber_1 + camber_2) dividing the induced drag.  The ``vlm`` model's
+  lattice has free tips; ``Planform(endplate=Endplate(...))`` joins a vertical
+  lattice at each tip (:mod:`.endplate`), which the ``viscous`` model uses.
 
 Frames and outputs
 ------------------
@@ -69,7 +70,7 @@ See docs/vlm.md for the validation numbers.
 Modules: ``ops`` the numpy/JAX/CasADi array operations; ``layout`` the lattice's
 inputs (panelling, element sections, planform) and result; ``kernels`` the
 horseshoe influences; ``section`` the 2-D section correction; ``solver`` the lattice
-solve and the forces; ``wing`` the rear wing of a design; ``corrections`` the
+solve and the forces; ``endplate`` the joined endplate lattice; ``wing`` the rear wing of a design; ``corrections`` the
 profile drag and endplate factor; ``model`` the :class:`VLMModel`.
 """
 from winglap._lazy import exports
@@ -78,6 +79,7 @@ _EXPORTS = {
     "Panelling": ".layout",
     "Element": ".layout",
     "Planform": ".layout",
+    "Endplate": ".layout",
     "LatticeResult": ".layout",
     "lattice": ".solver",
     "H_CLEARANCE": ".wing",
@@ -88,6 +90,7 @@ _EXPORTS = {
     "DEFAULT_PANELLING": ".wing",
     "wing_elements": ".wing",
     "wing_planform": ".wing",
+    "wing_endplate": ".wing",
     "rear_wing_lattice": ".wing",
     "profile_drag_coefficient": ".corrections",
     "endplate_factor": ".corrections",

@@ -15,15 +15,21 @@ class _Sources:
 
     x, y, z: node coordinates (vectors); qa, qb: node indices of each panel's
     ends; deta: panel widths in eta; ell(mirror, ground) -> the bound vector per
-    unit d_eta of the image (all panels of a row are parallel).
+    unit d_eta of the image (all panels are parallel: hs, hsT, hsD are scalars); or, with
+    ``ell_p`` = (lx, ly, lz), vectors over the panels, each panel's own bound vector per unit
+    d_eta (the endplates' sources, :mod:`.endplate`).
     """
 
-    def __init__(self, x, y, z, qa, qb, deta, hs, hsT, hsD):
+    def __init__(self, x, y, z, qa, qb, deta, hs, hsT, hsD, ell_p=None):
         self.x, self.y, self.z = x, y, z
         self.qa, self.qb, self.deta = qa, qb, deta
         self.hs, self.hsT, self.hsD = hs, hsT, hsD
+        self.ell_p = ell_p
 
     def ell(self, mirror: bool, ground: bool):
+        if self.ell_p is not None:
+            lx, ly, lz = self.ell_p
+            return lx, (-ly if mirror else ly), (-lz if ground else lz)
         return self.hsT, (-self.hs if mirror else self.hs), (self.hsD if ground else -self.hsD)
 
 
@@ -61,16 +67,24 @@ def _normalwash(ops: _Ops, diffs, src: _Sources, images, n):
         na = xp.sqrt(na2)
         legs = legs + sgn * (_rowscale(ops, n_z, ay) - _rowscale(ops, n_y, az)) / (na * (na - dx))
         lx, ly, lz = src.ell(mirror, ground)
-        ell2 = lx * lx + ly * ly + lz * lz
-        # (a x b) . n = d_eta a . (n x l)
-        mx = n_y * lz - n_z * ly
-        my = n_z * lx - n_x * lz
-        mz = n_x * ly - n_y * lx
-        trip = _rowscale(ops, mx, dx) + _rowscale(ops, my, ay) + _rowscale(ops, mz, az)
+        if src.ell_p is None:
+            ell2 = lx * lx + ly * ly + lz * lz
+            # (a x b) . n = d_eta a . (n x l)
+            mx = n_y * lz - n_z * ly
+            my = n_z * lx - n_x * lz
+            mz = n_x * ly - n_y * lx
+            trip = _cols(ops, _rowscale(ops, mx, dx) + _rowscale(ops, my, ay) + _rowscale(ops, mz, az), src.qa)
+        else:  # each panel its own bound vector: the triple product at its node a
+            ell2 = _colvec(ops, lx * lx + ly * ly + lz * lz, nt)
+            LX, LY, LZ = (_colvec(ops, v, nt) for v in (lx, ly, lz))
+            mx = _rowscale(ops, n_y, LZ) - _rowscale(ops, n_z, LY)
+            my = _rowscale(ops, n_z, LX) - _rowscale(ops, n_x, LZ)
+            mz = _rowscale(ops, n_x, LY) - _rowscale(ops, n_y, LX)
+            trip = mx * _cols(ops, dx, src.qa) + my * _cols(ops, ay, src.qa) + mz * _cols(ops, az, src.qa)
         Na, Nb = _cols(ops, na, src.qa), _cols(ops, na, src.qb)
         ab = 0.5 * (_cols(ops, na2, src.qa) + _cols(ops, na2, src.qb) - l2 * ell2)
         nab = Na * Nb
-        bound = bound + sgn * (_cols(ops, trip, src.qa) * dc) * (Na + Nb) / (nab * (nab + ab))
+        bound = bound + sgn * (trip * dc) * (Na + Nb) / (nab * (nab + ab))
     return bound + (_cols(ops, legs, src.qb) - _cols(ops, legs, src.qa)) * (1.0 / FOUR_PI)
 
 
@@ -87,12 +101,16 @@ def _bound_u(ops: _Ops, diffs, src: _Sources, images):
         na2 = dx2 + ay * ay + az * az
         na = xp.sqrt(na2)
         lx, ly, lz = src.ell(mirror, ground)
-        ell2 = lx * lx + ly * ly + lz * lz
-        cx = ly * az - lz * ay  # (l x a)_x per unit d_eta
+        if src.ell_p is None:
+            ell2 = lx * lx + ly * ly + lz * lz
+            cx = _cols(ops, ly * az - lz * ay, src.qa)  # (l x a)_x per unit d_eta
+        else:
+            ell2 = _colvec(ops, lx * lx + ly * ly + lz * lz, nt)
+            cx = _colvec(ops, ly, nt) * _cols(ops, az, src.qa) - _colvec(ops, lz, nt) * _cols(ops, ay, src.qa)
         Na, Nb = _cols(ops, na, src.qa), _cols(ops, na, src.qb)
         ab = 0.5 * (_cols(ops, na2, src.qa) + _cols(ops, na2, src.qb) - l2 * ell2)
         nab = Na * Nb
-        u = u + sgn * (_cols(ops, cx, src.qa) * dc) * (Na + Nb) / (nab * (nab + ab))
+        u = u + sgn * (cx * dc) * (Na + Nb) / (nab * (nab + ab))
     return u
 
 
@@ -100,11 +118,11 @@ def _trefftz_wash(ops: _Ops, diffs, src: _Sources, images, cosG, sinG):
     """Trefftz-plane normal-wash per unit circulation: the legs as 2-D line vortices.
 
     A line vortex along +x at the origin induces (v, w) = G (-z, y) / (2 pi r^2);
-    the sheet normal is (sin G, cos G) in (y, z).
+    the sheet normal is (sin G, cos G) in (y, z) (scalars, or vectors over the targets).
     """
     _, dyv, dzv = diffs
     w = 0.0
     for mirror, ground, sgn in images:
         ay, az = dyv[mirror], dzv[ground]
-        w = w + sgn * (ay * cosG - az * sinG) / (ay * ay + az * az)
+        w = w + sgn * (_rowscale(ops, cosG, ay) - _rowscale(ops, sinG, az)) / (ay * ay + az * az)
     return (_cols(ops, w, src.qb) - _cols(ops, w, src.qa)) * (1.0 / TWO_PI)

@@ -16,7 +16,8 @@ class Panelling:
     n_section: lumped vortices per element of the 2-D section correction (0: none);
     lump_images: represent the ground image of the wing by one lifting line per
     strip at the section's centre of circulation (far-field lumping, valid for a
-    clearance of several chords; False: image every panel).
+    clearance of several chords; False: image every panel); n_plate: strips of the
+    endplate (:class:`Endplate`) above and below the junction with the wing.
     """
 
     n_span: int = 6
@@ -25,11 +26,12 @@ class Panelling:
     cosine_weight: float = 0.75
     n_section: int = 8
     lump_images: bool = True
+    n_plate: tuple[int, int] = (3, 3)
 
     def finer(self, factor: int = 2) -> "Panelling":
         """The same panelling ``factor`` times finer in every direction."""
         return replace(self, n_span=self.n_span * factor, n_chord=tuple(n * factor for n in self.n_chord),
-                       n_section=self.n_section * factor)
+                       n_section=self.n_section * factor, n_plate=tuple(n * factor for n in self.n_plate))
 
     def stations(self) -> tuple[np.ndarray, np.ndarray]:
         """(node eta, strip-centre eta) on the half span, eta = y / half_span in [0, 1].
@@ -72,6 +74,27 @@ class Element:
 
 
 @dataclass(frozen=True)
+class Endplate:
+    """A thin vertical plate at each tip, joined to the wing (:mod:`winglap.aero.vlm.endplate`).
+
+    In the root section's lift frame (the plate moves with the tip's sweep and dihedral
+    offsets): ``top`` [m] the z of its edge on the pressure side (away from the ground),
+    ``bottom`` [m] the z of its edge towards the ground, ``x0``, ``x1`` [m] its leading and
+    trailing edges; its chord line lies in the plane y = half span.  ``camber_top``,
+    ``camber_bottom``: parabolic camber / plate chord at the two edges, bowing the plate
+    outwards, blended linearly with height in between (as the STL geometry of
+    :mod:`winglap.aero.geometry` has it).
+    """
+
+    top: Any
+    bottom: Any
+    x0: Any
+    x1: Any
+    camber_top: Any = 0.0
+    camber_bottom: Any = 0.0
+
+
+@dataclass(frozen=True)
 class Planform:
     """Spanwise layout shared by all elements (the sections translate rigidly along the span).
 
@@ -81,7 +104,8 @@ class Planform:
     (less downforce) rotation of the tip, distributed as eta^2; clearance [m]:
     height of the root leading edge of the first element above the ground (None:
     free air); chord_scale: optional numeric f(eta) scaling every chord about its
-    quarter chord (planforms for tests, e.g. elliptic).
+    quarter chord (planforms for tests, e.g. elliptic); endplate: an :class:`Endplate`
+    at each tip (None: free tips).
     """
 
     half_span: Any
@@ -91,6 +115,7 @@ class Planform:
     washout: Any = 0.0
     clearance: Any = None
     chord_scale: Callable[[np.ndarray], np.ndarray] | None = None
+    endplate: Endplate | None = None
 
 
 @dataclass

@@ -44,6 +44,12 @@ class _Ops:
         # no float cast: complex designs carry the complex-step derivative (VLMModel.jacobian)
         return self.np.stack([self.np.asarray(i) for i in items])
 
+    def cat(self, items: Sequence[Any], axis: int = 0):
+        """Concatenate vectors (axis 0) or matrices along ``axis``."""
+        if self.ca:
+            return ca.vertcat(*items) if axis == 0 else ca.horzcat(*items)
+        return self.np.concatenate(list(items), axis=axis)
+
     def take(self, v, idx):
         """Gather entries of the vector ``v`` at the integer array ``idx`` (same shape)."""
         idx = np.asarray(idx, dtype=int)

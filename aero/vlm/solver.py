@@ -8,6 +8,7 @@ import casadi as ca
 import numpy as np
 
 from winglap.aero import xp
+from winglap.aero.vlm.endplate import plate_lattice
 from winglap.aero.vlm.kernels import _IMAGE, _REAL, _bound_u, _diffs, _normalwash, _Sources, _trefftz_wash
 from winglap.aero.vlm.layout import Element, LatticeResult, Panelling, Planform
 from winglap.aero.vlm.ops import _cols, _Ops, _rowscale
@@ -44,6 +45,9 @@ def lattice(elements: Sequence[Element], plan: Planform, panelling: Panelling = 
     if len(panelling.n_chord) != len(elements):
         raise ValueError(f"panelling has {len(panelling.n_chord)} chordwise counts for {len(elements)} elements")
     probe = [plan.half_span, plan.sweep, plan.dihedral, plan.twist, plan.washout, plan.clearance]
+    if plan.endplate is not None:
+        ep = plan.endplate
+        probe += [ep.top, ep.bottom, ep.x0, ep.x1, ep.camber_top, ep.camber_bottom]
     for e in elements:
         probe += [e.x_le, e.z_le, e.chord, e.incidence, e.camber, e.extra_incidence]
     ops = _Ops(xp.backend(*[p for p in probe if p is not None]))
@@ -114,6 +118,34 @@ def lattice(elements: Sequence[Element], plan: Planform, panelling: Panelling = 
     if ground:
         A = A + _cols(ops, _normalwash(ops, _diffs(ops, *cp, img, h2), img, _IMAGE, n), img_cols)
 
+    # --- endplates: the plate's panels (unknowns N, N + 1, ...) and the rows' bridges
+    plate = None
+    n_all = N
+    if plan.endplate is not None:
+        rows = np.arange(R)
+        plate = plate_lattice(ops, plan.endplate, points(rows, row_sb[rows], np.ones(R)),
+                              points(rows, row_sc[rows], np.ones(R)), rows * ns + ns - 1, N, hs, hsT, hsD,
+                              panelling.n_plate)
+        n_all = N + plate.n_own
+        images = _REAL + _IMAGE if ground else _REAL
+
+        def scatter(M, cols):
+            """The columns of M moved to the unknowns ``cols`` of the whole lattice (summed where shared)."""
+            S = np.zeros((len(cols), n_all))
+            S[np.arange(len(cols)), cols] = 1.0
+            return ops.matvec(M, ops.const(S))
+
+        def wash(kernel, tgt, *normal):
+            """``kernel`` at the targets ``tgt`` per unit circulation of every unknown: wing and plate."""
+            M = kernel(ops, _diffs(ops, *tgt, real, None), real, _REAL, *normal)
+            if ground:
+                M = M + _cols(ops, kernel(ops, _diffs(ops, *tgt, img, h2), img, _IMAGE, *normal), img_cols)
+            return scatter(M, np.arange(N)) + scatter(
+                kernel(ops, _diffs(ops, *tgt, plate.sources, h2), plate.sources, images, *normal), plate.cols)
+
+        def pad_rows(M, n_rows):
+            return ops.cat([M, ops.const(np.zeros((n_rows, int(M.shape[1]))))], axis=0)
+
     # --- right-hand side: the free stream through the local surface normal
     tw = plan.twist * ops.const(eta_p) - plan.washout * ops.const(eta_p**2)
     phi = ops.take(ops.vec([_bc_angle(elements[row_e[r]], row_sc[r]) for r in range(R)]), p_row) + tw
@@ -124,6 +156,18 @@ def lattice(elements: Sequence[Element], plan: Planform, panelling: Panelling = 
         x_off = ops.take(x_off_r, p_row)
         same = (p_j[:, None] == p_j[None, :]).astype(float)  # rows of one strip
         A = A + ops.take(ops.reshape_flat(d_A), p_row[:, None] * R + p_row[None, :]) * ops.const(same) * cosG
+    if plate is not None:
+        # every control point (the wing's, then the plate's, normal y) against every unknown; the
+        # wing's own block keeps its section correction (A less the plain influence)
+        m = plate.n_own
+        tgt = tuple(ops.cat([a, b]) for a, b in zip(cp, plate.cp))
+        nrm = (ops.cat([n[0], ops.const(np.zeros(m))]), ops.cat([n[1], ops.const(np.ones(m))]),
+               ops.cat([n[2], ops.const(np.zeros(m))]))
+        A_plain = _normalwash(ops, _diffs(ops, *cp, real, None), real, _REAL, n)
+        if ground:
+            A_plain = A_plain + _cols(ops, _normalwash(ops, _diffs(ops, *cp, img, h2), img, _IMAGE, n), img_cols)
+        A = wash(_normalwash, tgt, nrm) + pad_rows(scatter(A - A_plain, np.arange(N)), m)
+        rhs = ops.cat([rhs, plate.rhs])
     coupling_info = None
     if coupling is None:
         gamma = ops.solve(A, rhs)
@@ -132,6 +176,9 @@ def lattice(elements: Sequence[Element], plan: Planform, panelling: Panelling = 
         sel = np.zeros((N, E * ns))  # panel p belongs to element-strip (e, j)
         sel[np.arange(N), row_e[p_row] * ns + p_j] = 1.0
         B = _rowscale(ops, -xp.cos(phi) * cosG, ops.const(sel))
+        if plate is not None:  # the plates have no section model: delta does not enter their rows
+            B = ops.cat([B, ops.const(np.zeros((n_all - N, E * ns)))], axis=0)
+            sel = np.concatenate([sel, np.zeros((n_all - N, E * ns))], axis=0)
         if ops.ca:
             sol = ops.solve(A, ca.horzcat(rhs, B))
         else:
@@ -144,6 +191,9 @@ def lattice(elements: Sequence[Element], plan: Planform, panelling: Panelling = 
             g_strips, M = S @ gamma0, S @ G
         delta, coupling_info = coupling(ops, g_strips, M)
         gamma = gamma0 + ops.matvec(G, delta)
+    gamma_all = gamma
+    if plate is not None:
+        gamma = gamma_all[:N]
 
     # --- lift: Kutta-Joukowski, free stream plus the ground images' x-velocity
     dy = ops.const(deta) * hs
@@ -151,6 +201,9 @@ def lattice(elements: Sequence[Element], plan: Planform, panelling: Panelling = 
     if ground:
         dimg = _diffs(ops, *bm, img, h2)
         u = ops.matvec(_cols(ops, _bound_u(ops, dimg, img, _IMAGE), img_cols), gamma)
+    if plate is not None:  # the plates' and bridges' bound vortices (and their images)
+        u = u + ops.matvec(scatter(_bound_u(ops, _diffs(ops, *bm, plate.sources, h2), plate.sources, images),
+                                   plate.cols), gamma_all)
     lift_p = 2.0 * gamma * (1.0 + u) * dy  # L / q per half-span panel (q = 1/2)
     CLA = 2.0 * ops.sum(lift_p)
 
@@ -158,7 +211,28 @@ def lattice(elements: Sequence[Element], plan: Planform, panelling: Panelling = 
     T = _trefftz_wash(ops, _diffs(ops, *bm, real, None), real, _REAL, cosG, sinG)
     if ground:
         T = T + _cols(ops, _trefftz_wash(ops, dimg, img, _IMAGE, cosG, sinG), img_cols)
-    CDiA = -2.0 * ops.sum(gamma * ops.matvec(T, gamma) * dy) / cosG
+    if plate is None:
+        CDiA = -2.0 * ops.sum(gamma * ops.matvec(T, gamma) * dy) / cosG
+    else:
+        # Trefftz-plane sheets, each at a target point with its normal times its length: the
+        # wing's strips but the tips; each row's tip strip, which with its bridge runs from its
+        # inner node to the junction on the plate (its trailing leg leaves from there); the
+        # plate's strips (normal (1, 0) times minus the signed height)
+        tip = np.arange(R) * ns + ns - 1
+        q_in = np.arange(R) * (ns + 1) + ns - 1
+        inner = ops.const((p_j != ns - 1).astype(float))
+        y1, z1 = ops.take(real.y, q_in), ops.take(real.z, q_in)
+        zj = plate.z_junction
+        t_y, t_z = hs - y1, zj - z1
+        m = plate.n_own
+        tgt = (ops.cat([bm[0], ops.take(real.x, q_in), plate.mid[0]]),
+               ops.cat([bm[1], 0.5 * (y1 + hs), plate.mid[1]]),
+               ops.cat([bm[2], 0.5 * (z1 + zj), plate.mid[2]]))
+        wgt = ops.const(deta) * hs / cosG * inner
+        n_y = ops.cat([wgt * sinG, -t_z, -plate.dz])
+        n_z = ops.cat([wgt * cosG, t_y, ops.const(np.zeros(m))])
+        g_t = ops.cat([gamma, ops.take(gamma, tip), gamma_all[N:]])
+        CDiA = -2.0 * ops.sum(g_t * ops.matvec(wash(_trefftz_wash, tgt, n_z, n_y), gamma_all))
 
     # --- centre of pressure
     x_load = bm[0] + x_off
