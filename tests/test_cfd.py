@@ -282,6 +282,71 @@ def test_naca0012_lift_slope_from_4_to_10_deg_is_ladsons_within_5_percent(cfd_ou
     assert slope == pytest.approx(slope_exp, rel=0.05), (slope, slope_exp)  # measured: 0.1059 /deg, -1.4 %
 
 
+def _nlr7301() -> dict[str, np.ndarray]:
+    """The measured lift of NLR 7301 with its flap (tests/data/nlr7301_flap.csv)."""
+    rows = [ln for ln in (DATA / "nlr7301_flap.csv").read_text().splitlines() if ln and not ln.startswith("#")]
+    assert rows[0] == "alpha_deg,cl"
+    a = np.array([[float(v) for v in r.split(",")] for r in rows[1:]])
+    return {"alpha": a[:, 0], "cl": a[:, 1]}
+
+
+def nlr7301_section(alpha_deg: float):
+    """NLR 7301 and its flap from the ECARP contours (tests/data/nlr7301_*_ecarp.csv), at the
+    experiment's Reynolds number on the clean chord (2.51e6), c = 1 m, free air."""
+    from winglap.aero.cfd.section import contour_section
+
+    def load(name):
+        rows = [ln for ln in (DATA / f"nlr7301_{name}_ecarp.csv").read_text().splitlines()
+                if ln and not ln.startswith("#")]
+        assert rows[0] == "x,z"
+        return np.array([[float(v) for v in r.split(",")] for r in rows[1:]])
+
+    return contour_section("nlr7301", {"main": load("main"), "flap": load("flap")}, alpha_deg, 1.0, 2.51e6)
+
+
+#: the sweep of the validation: every measured angle's neighbourhood up to and past maximum lift
+NLR7301_ANGLES = (0.0, 3.0, 6.0, 8.0, 10.0, 12.0, 13.1, 14.1, 15.1, 16.1)
+
+
+def test_the_nlr7301_contours_make_the_published_slot():
+    s = nlr7301_section(0.0)
+    main, flap = s.elements
+    assert main.chord == pytest.approx(0.944, abs=0.002) and flap.chord == pytest.approx(0.321, abs=0.002)
+    gap = np.min(np.linalg.norm(flap.loop() - main.trailing_edge, axis=1))
+    assert gap == pytest.approx(0.026, abs=0.0015)  # 2.6 % c
+    assert main.trailing_edge[0] - flap.leading_edge[0] == pytest.approx(0.053, abs=0.002)  # overlap 5.3 % c
+    r = nlr7301_section(10.0)
+    # the whole section turns nose-up: the flap's trailing edge moves down
+    assert r.elements[1].trailing_edge[1] < s.elements[1].trailing_edge[1] - 0.15
+
+
+@pytest.mark.slow
+@needs_foam
+def test_nlr7301_lift_follows_the_experiment_within_10_percent_up_to_maximum_lift(cfd_out):
+    """The default mesh over the sweep: every converged angle up to the measured maximum within
+    10 % of the measured lift (interpolated), and the CFD's stall (the angle of its largest
+    converged lift, short of the sweep's last angle) within 2 deg of the measured one, 14.1 deg
+    (docs/cfd.md)."""
+    from winglap.aero.cfd.run import NotConverged
+
+    d = _nlr7301()
+    a_max = float(d["alpha"][np.argmax(d["cl"])])
+    cl = {}
+    for a in NLR7301_ANGLES:
+        try:
+            cl[a] = _run(nlr7301_section(a), "default", cfd_out)["cl"]
+        except NotConverged:
+            continue  # past stall a steady solution need not exist; never used as a result
+    below = [a for a in NLR7301_ANGLES if a <= a_max]
+    assert all(a in cl for a in below), sorted(cl)
+    for a in below:
+        exp = float(np.interp(a, d["alpha"], d["cl"]))
+        assert cl[a] == pytest.approx(exp, rel=0.10), (a, cl[a], exp)
+    a_stall = max(cl, key=cl.get)
+    assert a_stall < NLR7301_ANGLES[-1], cl  # a maximum inside the sweep, not its end
+    assert abs(a_stall - a_max) <= 2.0, (a_stall, cl)
+
+
 @pytest.mark.slow
 @needs_foam
 def test_the_wing_sections_lift_and_drag_converge_with_the_mesh(cfd_out):

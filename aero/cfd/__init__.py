@@ -13,6 +13,8 @@ _EXPORTS = {
     "Section": ".section",
     "wing_section": ".section",
     "naca0012_section": ".section",
+    "contour_section": ".section",
+    "outline_from_contour": ".section",
     "MESH_LEVELS": ".mesh",
     "MeshError": ".mesh",
     "CFDError": ".foam",

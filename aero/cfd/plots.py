@@ -105,9 +105,9 @@ def plot_case(case: Path, section: Section) -> dict[str, str]:
     fig, ax = plt.subplots(figsize=(8, 5))
     for col, e in zip(colours, section.elements):
         d = cp[e.name]
-        s_chord, side = _chordwise(d["x"], d["z"], e)
+        along, side = _chordwise(d["x"], d["z"], e)
         for sel, style, label in ((side, "-", f"{e.name}, suction side"), (~side, "--", "pressure side")):
-            order = np.argsort(s_chord[sel])
+            order = np.argsort(along[sel], kind="stable")
             ax.plot((d["x"][sel][order] - x_le) / c, d["cp"][sel][order], style, lw=1.0, color=col,
                     label=label if e is section.elements[0] or label != "pressure side" else None)
     ax.invert_yaxis()
@@ -168,15 +168,25 @@ def plot_case(case: Path, section: Section) -> dict[str, str]:
 
 
 def _chordwise(x: np.ndarray, z: np.ndarray, e) -> tuple[np.ndarray, np.ndarray]:
-    """Each face's position along the element's chord line (LE -> TE) and whether it lies on the
-    suction side (nearer the outline's upper surface than its lower surface and tail)."""
-    le, te = e.leading_edge, e.trailing_edge
-    t = (te - le) / np.linalg.norm(te - le)
-    s = (x - le[0]) * t[0] + (z - le[1]) * t[1]
+    """Each face's position along its surface (the arc length from the leading edge of the
+    nearest point of the outline's upper or lower surface, plus the face's offset along the
+    surface there: the order in which the plot joins the faces, right also where a surface
+    turns back on itself, as a cove does) and whether it lies on the
+    suction side (nearer the upper surface than the lower surface and the tail's points before
+    the upper surface's end: the tail's last point is ``upper[-1]`` itself, which would otherwise
+    take the upper surface's faces at the trailing edge)."""
     pts = np.stack([x, z], axis=1)
 
     def nearest(curve):
-        return np.sqrt(((pts[:, None, :] - curve[None, :, :]) ** 2).sum(-1)).min(axis=1)
+        d = np.sqrt(((pts[:, None, :] - curve[None, :, :]) ** 2).sum(-1))
+        i = d.argmin(axis=1)
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
+        tan = np.gradient(curve, axis=0)
+        tan /= np.maximum(np.linalg.norm(tan, axis=1, keepdims=True), 1e-300)
+        return d.min(axis=1), arc[i] + ((pts - curve[i]) * tan[i]).sum(axis=1)
 
-    other = np.vstack([e.lower, e.tail]) if len(e.tail) else e.lower
-    return s, nearest(e.upper) < nearest(other)
+    d_up, s_up = nearest(e.upper)
+    other = np.vstack([e.lower, e.tail[:-1]]) if len(e.tail) > 1 else e.lower
+    d_lo, s_lo = nearest(other)
+    side = d_up < d_lo
+    return np.where(side, s_up, s_lo), side

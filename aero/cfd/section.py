@@ -191,3 +191,44 @@ def naca0012_section(alpha_deg: float, chord: float = 1.0, reynolds: float = 6.0
     qc = rot @ np.array([0.25 * chord, 0.0])
     return Section(f"naca0012_a{alpha_deg:g}", (el,), chord, (float(qc[0]), float(qc[1])), 1.0, speed,
                    speed * chord / reynolds, None, meta={"alpha_deg": alpha_deg, "reynolds": reynolds})
+
+
+# ----------------------------------------------------------------------------
+# sections from measured contours (validation cases)
+# ----------------------------------------------------------------------------
+def outline_from_contour(name: str, points: np.ndarray, scale: float = 1.0) -> ElementOutline:
+    """An element from a closed contour of (x, z) points in either order round the element
+    (trailing edge, one surface, leading edge, the other surface, trailing edge), the way
+    airfoil coordinate files list them: split at the leading edge (the point of least x), the
+    surface with the larger mean z is the upper one, the gap between the two trailing-edge
+    points is the blunt base.  ``scale`` [m] multiplies the coordinates."""
+    p = np.asarray(points, dtype=float) * scale
+    if p.ndim != 2 or p.shape[1] != 2 or len(p) < 8:
+        raise ValueError(f"element {name!r}: a contour needs at least 8 (x, z) points, got shape {p.shape}")
+    i_le = int(np.argmin(p[:, 0]))
+    first, second = p[i_le::-1], p[i_le:]  # both from the leading edge to a trailing edge
+    if first[:, 1].mean() > second[:, 1].mean():
+        up, lo = first, second
+    else:
+        up, lo = second, first
+    up, lo = up.copy(), lo.copy()
+    lo[0] = up[0]
+    chord = float(np.linalg.norm(0.5 * (up[-1] + lo[-1]) - up[0]))
+    return ElementOutline(name, up, lo, up[-1:].copy(), chord)
+
+
+def contour_section(name: str, contours: dict, alpha_deg: float, c_ref: float = 1.0, reynolds: float = 1.0e6,
+                    speed: float = 60.0, moment_point: tuple[float, float] = (0.25, 0.0)) -> Section:
+    """A multi-element section in free air from element contours (``{name: (n, 2) points}``,
+    in units of ``c_ref``), the whole section rotated nose-up by ``alpha_deg`` about the origin
+    in a horizontal stream (as :func:`naca0012_section`); moment about ``moment_point`` (in
+    contour units, rotated with the section); nu from the Reynolds number on ``c_ref``."""
+    a = np.radians(alpha_deg)
+    rot = np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])  # nose up: TE moves down
+    els = []
+    for el_name, pts in contours.items():
+        e = outline_from_contour(el_name, pts, c_ref)
+        els.append(ElementOutline(e.name, e.upper @ rot.T, e.lower @ rot.T, e.tail @ rot.T, e.chord))
+    mp = rot @ (c_ref * np.asarray(moment_point, dtype=float))
+    return Section(f"{name}_a{alpha_deg:g}", tuple(els), c_ref, (float(mp[0]), float(mp[1])), 1.0, speed,
+                   speed * c_ref / reynolds, None, meta={"alpha_deg": alpha_deg, "reynolds": reynolds})
