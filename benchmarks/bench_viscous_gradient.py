@@ -18,8 +18,7 @@ entry in range-scaled terms, floor_i = 1e-3 max_j |g_j| r_j / r_i (r the variabl
 entries have different units, so "largest" is only meaningful for g_j r_j, the lap-time change
 across the whole range of variable j).  An entry below the floor moves the lap by less than
 1e-3 of what the strongest variable does; its relative error is then measured against the
-floor, which keeps entries that are exactly zero (the end-plate camber does not enter the
-model) or nearly so from dividing by noise.
+floor, which keeps entries that are zero or nearly so from dividing by noise.
 
 The designs: a seeded scrambled Sobol sample of the design box shrunk by ``--margin`` (5 %)
 of each range at both ends, so that no step leaves the box.
