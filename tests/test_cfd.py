@@ -322,21 +322,36 @@ def test_the_nlr7301_contours_make_the_published_slot():
 
 @pytest.mark.slow
 @needs_foam
+def test_a_run_started_from_its_neighbour_converges_sooner_to_the_same_flow(tmp_path):
+    """NACA 0012, coarse mesh: 6 deg from the converged 4 deg (turned by 2 deg) against 6 deg from
+    the uniform stream."""
+    from winglap.aero.cfd.run import run_section
+
+    base = run_section(naca0012_section(4.0), "coarse", tmp_path, plots=False)
+    cold = run_section(naca0012_section(6.0), "coarse", tmp_path, plots=False)
+    warm = run_section(naca0012_section(6.0), "coarse", tmp_path, plots=False, start_from=base, rotate_deg=2.0)
+    assert warm["case"] != cold["case"]  # the start is part of the cache key
+    assert warm["started_from"]["rotate_deg"] == 2.0 and warm["started_from"]["cells"] == warm["cells"]
+    assert warm["iterations"] < cold["iterations"], (warm["iterations"], cold["iterations"])
+    assert warm["cl"] == pytest.approx(cold["cl"], rel=5e-3) and warm["cd"] == pytest.approx(cold["cd"], rel=2e-2)
+
+
+@pytest.mark.slow
+@needs_foam
 def test_nlr7301_lift_follows_the_experiment_within_10_percent_up_to_maximum_lift(cfd_out):
-    """The default mesh over the sweep: every converged angle up to the measured maximum within
-    10 % of the measured lift (interpolated), and the CFD's stall (the angle of its largest
+    """The default mesh over the sweep, each angle started from the one before (run_polar): every
+    angle up to the measured maximum converged and within 10 % of the measured lift
+    (interpolated), and the CFD's stall (the angle of its largest
     converged lift, short of the sweep's last angle) within 2 deg of the measured one, 14.1 deg
     (docs/cfd.md)."""
-    from winglap.aero.cfd.run import NotConverged
+    from winglap.aero.cfd.run import run_polar
 
     d = _nlr7301()
     a_max = float(d["alpha"][np.argmax(d["cl"])])
-    cl = {}
-    for a in NLR7301_ANGLES:
-        try:
-            cl[a] = _run(nlr7301_section(a), "default", cfd_out)["cl"]
-        except NotConverged:
-            continue  # past stall a steady solution need not exist; never used as a result
+    runs = run_polar(nlr7301_section, NLR7301_ANGLES, "default", cfd_out,
+                     cores=int(os.environ.get("WINGLAP_CFD_TEST_CORES", "1")))
+    # past stall a steady solution need not exist: a run that missed the criterion is never a result
+    cl = {a: r["cl"] for a, r in runs.items() if isinstance(r, dict)}
     below = [a for a in NLR7301_ANGLES if a <= a_max]
     assert all(a in cl for a in below), sorted(cl)
     for a in below:

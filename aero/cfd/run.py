@@ -85,9 +85,12 @@ CRITERION = Convergence()
 MAX_ITER = {"coarse": 2500, "default": 3500, "fine": 5000}
 
 
-def _key(section: Section, level: MeshLevel, max_iter: int, criterion: Convergence) -> str:
-    payload = json.dumps({"section": section.fingerprint(), "level": asdict(level), "max_iter": max_iter,
-                          "criterion": asdict(criterion), "setup": SETUP_VERSION}, sort_keys=True)
+def _key(section: Section, level: MeshLevel, max_iter: int, criterion: Convergence, start=None) -> str:
+    fields = {"section": section.fingerprint(), "level": asdict(level), "max_iter": max_iter,
+              "criterion": asdict(criterion), "setup": SETUP_VERSION}
+    if start is not None:  # near stall the start can decide which flow the solver settles on
+        fields["start"] = start
+    payload = json.dumps(fields, sort_keys=True)
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
 
@@ -122,8 +125,13 @@ class _Monitor:
 
 def run_section(section: Section, mesh: str | MeshLevel = "default", out: Path | str = "cfd-out",
                 cores: int = 1, max_iter: int | None = None, criterion: Convergence = CRITERION,
-                plots: bool = True, progress=None) -> dict:
+                plots: bool = True, progress=None, start_from: dict | None = None,
+                rotate_deg: float = 0.0) -> dict:
     """Solve ``section`` on the mesh level ``mesh``; the result dict (see docs/cfd.md).
+
+    ``start_from``: a converged result of a neighbouring section (the same elements turned by
+    ``rotate_deg`` nose-up about the origin, as the angles of a polar sweep): the run starts
+    from its flow (:mod:`.initial`) instead of the uniform stream, and the cache key says so.
 
     Raises :class:`MeshError` (gmsh or checkMesh refused the mesh), :class:`foam.CFDError`
     (OpenFOAM missing or failed) or :class:`NotConverged`.
@@ -138,7 +146,12 @@ def run_section(section: Section, mesh: str | MeshLevel = "default", out: Path |
         raise ValueError(f"--cores {cores}: need at least 1")
     max_iter = max_iter or MAX_ITER.get(level.name, 4000)
     note = progress or (lambda msg: None)
-    key = _key(section, level, max_iter, criterion)
+    start = None
+    if start_from is not None:
+        if not start_from.get("converged"):
+            raise ValueError(f"start_from: {start_from.get('case')} is not a converged run")
+        start = {"case": Path(start_from["case"]).name, "rotate_deg": float(rotate_deg)}
+    key = _key(section, level, max_iter, criterion, start)
     case = Path(out) / f"{section.name}-{level.name}-{key}"
     done = case / "result.json"
     if done.is_file():
@@ -156,6 +169,12 @@ def run_section(section: Section, mesh: str | MeshLevel = "default", out: Path |
     note(f"cfd: meshing {section.name} ({level.name}) in {case}")
     info, check, setup = _mesh_and_check(section, level, case, max_iter)
     t_mesh = time.perf_counter() - t0
+    started = None
+    if start_from is not None:
+        from .initial import map_initial
+
+        started = map_initial(case, Path(start_from["case"]), rotate_deg)
+        note(f"cfd: starting from the flow of {start_from['case']} turned by {rotate_deg:g} deg")
 
     note(f"cfd: simpleFoam on {check['cells']} cells, {cores} core(s), at most {max_iter} iterations")
     log = case / "log.simpleFoam"
@@ -195,7 +214,7 @@ def run_section(section: Section, mesh: str | MeshLevel = "default", out: Path |
         "y_plus": yplus, "cells": check["cells"], "check_mesh": check, "mesh_info": info,
         "reynolds": section.reynolds, "speed_m_s": section.speed, "nu_m2_s": section.nu,
         "c_ref_m": section.c_ref, "moment_point_m": list(section.moment_point),
-        "ground_z_m": section.ground_z, "cores": cores,
+        "ground_z_m": section.ground_z, "cores": cores, "started_from": started,
         "mesh_wall_s": t_mesh, "solve_wall_s": t_solve,
         "conventions": ("cl: lift along the section's lift direction (the wing: downforce), cd along the "
                         "free stream, cm about the moment point, positive nose-up in the lift frame; "
@@ -249,3 +268,23 @@ def _not_converged_text(result: dict, case: Path, cached: bool = False) -> str:
 def run_design(theta, mesh: str = "default", out: Path | str = "cfd-out", cores: int = 1, **kw) -> dict:
     """:func:`run_section` of the design's root section over the moving ground."""
     return run_section(wing_section(theta), mesh, out, cores, **kw)
+
+
+def run_polar(make_section, angles, mesh: str | MeshLevel = "default", out: Path | str = "cfd-out",
+              cores: int = 1, progress=None, **kw) -> dict:
+    """A polar sweep by continuation: ``make_section(alpha)`` at each of ``angles`` in increasing
+    order, each run started from the last converged one (turned by the difference of the
+    angles, :mod:`.initial`), the first from the uniform stream.  Returns {alpha: result}, with
+    a :class:`NotConverged` in place of each run that missed the criterion (never a result)."""
+    out_runs: dict = {}
+    prev, prev_a = None, None
+    for a in sorted(float(x) for x in angles):
+        try:
+            r = run_section(make_section(a), mesh, out, cores, progress=progress, start_from=prev,
+                            rotate_deg=0.0 if prev is None else a - prev_a, **kw)
+        except NotConverged as e:
+            out_runs[a] = e
+            continue
+        out_runs[a] = r
+        prev, prev_a = r, a
+    return out_runs
