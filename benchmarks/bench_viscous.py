@@ -15,7 +15,10 @@ excluded), interleaved, median of ``--ocp-repeat``: build + solve with
 ``--aero viscous`` against ``--aero seed-incar`` (target <= 1.3x), and the
 design gradient apart (the viscous model's first Jacobian compiles).
 
-Run: ``python benchmarks/bench_viscous.py [--repeat N] [--ocp] [--ocp-repeat 3]``.
+With ``--free-tips`` also the same model without its endplates, interleaved call by call in
+this process: the Jacobian's (and the numpy evaluation's) cost of the endplate lattice as a ratio.
+
+Run: ``python benchmarks/bench_viscous.py [--repeat N] [--ocp] [--ocp-repeat 3] [--free-tips]``.
 """
 from __future__ import annotations
 
@@ -83,11 +86,39 @@ def ocp_ratio(repeat: int) -> dict:
     return {"ocp_solve_ratio": ratio}
 
 
+def endplate_ratio(theta, repeat: int) -> dict:
+    """Jacobian and numpy evaluation with and without the endplates, interleaved."""
+    models = {"endplates": ViscousModel(), "free tips": ViscousModel(endplates=False)}
+    for m in models.values():
+        m.jacobian(theta)  # compile (or load) both first
+    jac = {k: [] for k in models}
+    ev = {k: [] for k in models}
+    for i in range(repeat):
+        for k, m in models.items():
+            t0 = time.perf_counter()
+            m.jacobian(theta + 1e-7 * (i + 1))
+            jac[k].append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            m.evaluate(theta)
+            ev[k].append(time.perf_counter() - t0)
+    out = {}
+    for k in models:
+        out[f"jacobian_ms[{k}]"] = 1e3 * statistics.median(jac[k])
+        out[f"eval_ms[{k}]"] = 1e3 * statistics.median(ev[k])
+    out["jacobian_ratio_endplates"] = out["jacobian_ms[endplates]"] / out["jacobian_ms[free tips]"]
+    out["eval_ratio_endplates"] = out["eval_ms[endplates]"] / out["eval_ms[free tips]"]
+    print(f"endplates against free tips, interleaved ({repeat} calls each, load average {os.getloadavg()[0]:.1f}):")
+    for k, v in out.items():
+        print(f"  {k:30s} {v:.4g}")
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=20)
     ap.add_argument("--ocp", action="store_true", help="also time the lap OCP against seed-incar")
     ap.add_argument("--ocp-repeat", type=int, default=3)
+    ap.add_argument("--free-tips", action="store_true", help="also the model without its endplates, interleaved")
     args = ap.parse_args(argv)
 
     model = ViscousModel()
@@ -119,6 +150,8 @@ def main(argv: list[str] | None = None) -> dict:
     for key, v in res.items():
         print(f"  {key:30s} {v:.4g}")
     print(f"  evaluation + Jacobian {res['eval_plus_jacobian_ms']:.1f} ms (target <= 5 ms)")
+    if args.free_tips:
+        res.update(endplate_ratio(theta, args.repeat))
     if args.ocp:
         res.update(ocp_ratio(args.ocp_repeat))
     return res

@@ -123,12 +123,13 @@ def test_jacobian_against_complex_step(model):
 @pytest.mark.slow
 def test_jax_value_is_the_numpy_value(model):
     """The JAX call's value is the model's (the same five Newton steps; only the derivative is the
-    implicit one)."""
+    implicit one), to round-off: XLA and LAPACK order the lattice's solve differently (with the
+    endplates' 48 unknowns the largest difference measured is 1.02e-14 relative)."""
     from winglap.aero.viscous.jaxfuns import value_and_jacobian
 
     for theta in (BASE, HIGH_INCIDENCE, *sobol(4, seed=5)):
         value, _ = value_and_jacobian(model)(theta)
-        np.testing.assert_allclose(value, model.evaluate(theta), rtol=1e-14, atol=0.0)
+        np.testing.assert_allclose(value, model.evaluate(theta), rtol=1e-13, atol=0.0)
 
 
 @pytest.mark.slow
