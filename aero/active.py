@@ -226,7 +226,7 @@ class ActiveWing:
         if self._jac is not None and self._jac[0] == key:
             return self._jac[1].copy()
         self.open_state(theta)  # refuses a state outside the validity before differentiating
-        w, opening = theta[:N_WING], float(theta[N_WING])
+        w = theta[:N_WING]
         J = np.zeros((6, N_WING + 1))
         # the closed rows: the viscous model's complex step (its JAX Jacobian compiles for about a
         # minute in a fresh process), the others' own Jacobian
@@ -277,26 +277,11 @@ class ActiveWing:
     def _open_viscous(self, d, opening, c_sum):
         """The viscous model's ``free_wing`` and ``wing`` with flap2 opened (the same steps)."""
         from winglap.aero.viscous import installation as inst
-        from winglap.aero.viscous.gurney import gurney_drag, gurney_shift_deg
-        from winglap.aero.viscous.model import NU_AIR, coupled_lattice
-        from winglap.aero.viscous.sections import CAMBER, SECTIONS, element_kulfan
-        from winglap.aero.vlm.wing import CHORD_FRACTIONS, wing_elements, wing_planform
 
         m = self.model
         I = m.installation
-        flow = math.radians(I.flow_angle_deg)
-        els = open_elements(wing_elements(d, camber=(CAMBER,) * 3, gurney=False, incidence_offset=-flow),
-                            xp.radians(opening))
-        plan = wing_planform(d, m.clearance)
-        chords = [f * d["chord"] for f in CHORD_FRACTIONS]
-        speed = m.v_ref * math.sqrt(I.q_ratio)
-        kulfans = [element_kulfan(name, d, c) for name, c in zip(SECTIONS, chords)]
-        Re = [speed * c * xp.cos(plan.sweep) / NU_AIR for c in chords]
-        shift = [0.0 * d["chord"], 0.0 * d["chord"],
-                 gurney_shift_deg(d["gurney_mm"], sum(CHORD_FRACTIONS) / CHORD_FRACTIONS[-1])]
-        res, cdpa, info = coupled_lattice(els, plan, m.panelling, kulfans, Re, d["boundary_layer_trip_x"], shift,
-                                          m.model_size, dumping=m.dumping)
-        cdpa = cdpa + gurney_drag(d["gurney_mm"]) * sum(chords) * d["span"]
+        res, cdpa, info = m.free_wing(d, math.radians(I.flow_angle_deg), I.q_ratio,
+                                      transform=lambda els: open_elements(els, xp.radians(opening)))
         cla, cda = inst.in_car(res.CLA, res.CDiA + cdpa, I)
         c = info["coupled"]
         return (cla, cda, res.x_cp_local / c_sum), {

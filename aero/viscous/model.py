@@ -171,11 +171,14 @@ class ViscousModel(AeroModel):
         self._jac = None
 
     # -- the physics ----------------------------------------------------------------
-    def free_wing(self, d, flow_angle=0.0, q_ratio=1.0):
+    def free_wing(self, d, flow_angle=0.0, q_ratio=1.0, transform=None):
         """The wing alone in a uniform stream at ``flow_angle`` [rad] (nose-down rotation of the
-        flow) and dynamic-pressure ratio ``q_ratio``: (LatticeResult, CDpA, cases)."""
-        ns = self.panelling.n_span
+        flow) and dynamic-pressure ratio ``q_ratio``: (LatticeResult, CDpA, cases).
+        ``transform(elements) -> elements`` changes the elements before the lattice (the active
+        wing's opened flap, :mod:`winglap.aero.active`); the endplates follow the changed stack."""
         els = wing_elements(d, camber=(CAMBER,) * 3, gurney=False, incidence_offset=-flow_angle)
+        if transform is not None:
+            els = transform(els)
         plate = wing_endplate(d, els) if self.endplates else None
         plan = wing_planform(d, self.clearance, plate)
         chord = d["chord"]
