@@ -305,7 +305,7 @@ def nlr7301_section(alpha_deg: float):
 
 
 #: the sweep of the validation: every measured angle's neighbourhood up to and past maximum lift
-NLR7301_ANGLES = (0.0, 3.0, 6.0, 8.0, 10.0, 12.0, 13.1, 14.1, 15.1, 16.1)
+NLR7301_ANGLES = (0.0, 3.0, 6.0, 8.0, 10.0, 12.0, 13.1, 14.1, 15.1, 16.1, 17.0, 18.0)
 
 
 def test_the_nlr7301_contours_make_the_published_slot():
@@ -350,7 +350,8 @@ def test_nlr7301_lift_follows_the_experiment_within_10_percent_up_to_maximum_lif
     a_max = float(d["alpha"][np.argmax(d["cl"])])
     runs = run_polar(nlr7301_section, NLR7301_ANGLES, "default", cfd_out,
                      cores=int(os.environ.get("WINGLAP_CFD_TEST_CORES", "1")))
-    # past stall a steady solution need not exist: a run that missed the criterion is never a result
+    # past stall a steady solution need not exist: a run that missed the criterion (or whose mesh
+    # checkMesh refused) is never a result
     cl = {a: r["cl"] for a, r in runs.items() if isinstance(r, dict)}
     below = [a for a in NLR7301_ANGLES if a <= a_max]
     assert all(a in cl for a in below), sorted(cl)
