@@ -305,7 +305,7 @@ def nlr7301_section(alpha_deg: float):
 
 
 #: the sweep of the validation: every measured angle's neighbourhood up to and past maximum lift
-NLR7301_ANGLES = (0.0, 3.0, 6.0, 8.0, 10.0, 12.0, 13.1, 14.1, 15.1, 16.1, 17.0, 18.0)
+NLR7301_ANGLES = (0.0, 3.0, 6.0, 8.0, 10.0, 12.0, 13.1, 14.1, 15.1, 16.0, 16.1, 17.0, 18.0)
 
 
 def test_the_nlr7301_contours_make_the_published_slot():
