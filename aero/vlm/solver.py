@@ -143,9 +143,6 @@ def lattice(elements: Sequence[Element], plan: Planform, panelling: Panelling = 
             return scatter(M, np.arange(N)) + scatter(
                 kernel(ops, _diffs(ops, *tgt, plate.sources, h2), plate.sources, images, *normal), plate.cols)
 
-        def pad_rows(M, n_rows):
-            return ops.cat([M, ops.const(np.zeros((n_rows, int(M.shape[1]))))], axis=0)
-
     # --- right-hand side: the free stream through the local surface normal
     tw = plan.twist * ops.const(eta_p) - plan.washout * ops.const(eta_p**2)
     phi = ops.take(ops.vec([_bc_angle(elements[row_e[r]], row_sc[r]) for r in range(R)]), p_row) + tw
@@ -157,16 +154,19 @@ def lattice(elements: Sequence[Element], plan: Planform, panelling: Panelling = 
         same = (p_j[:, None] == p_j[None, :]).astype(float)  # rows of one strip
         A = A + ops.take(ops.reshape_flat(d_A), p_row[:, None] * R + p_row[None, :]) * ops.const(same) * cosG
     if plate is not None:
-        # every control point (the wing's, then the plate's, normal y) against every unknown; the
-        # wing's own block keeps its section correction (A less the plain influence)
-        m = plate.n_own
-        tgt = tuple(ops.cat([a, b]) for a, b in zip(cp, plate.cp))
-        nrm = (ops.cat([n[0], ops.const(np.zeros(m))]), ops.cat([n[1], ops.const(np.ones(m))]),
-               ops.cat([n[2], ops.const(np.zeros(m))]))
-        A_plain = _normalwash(ops, _diffs(ops, *cp, real, None), real, _REAL, n)
+        # the wing's control points (A, with its section correction) and the plate's (normal y)
+        # against every unknown: wing and plate
+        ny = (0.0, 1.0, 0.0)
+
+        def from_plate(tgt, normal):
+            M = _normalwash(ops, _diffs(ops, *tgt, plate.sources, h2), plate.sources, images, normal)
+            return scatter(M, plate.cols)
+
+        wing_p = _normalwash(ops, _diffs(ops, *plate.cp, real, None), real, _REAL, ny)
         if ground:
-            A_plain = A_plain + _cols(ops, _normalwash(ops, _diffs(ops, *cp, img, h2), img, _IMAGE, n), img_cols)
-        A = wash(_normalwash, tgt, nrm) + pad_rows(scatter(A - A_plain, np.arange(N)), m)
+            wing_p = wing_p + _cols(ops, _normalwash(ops, _diffs(ops, *plate.cp, img, h2), img, _IMAGE, ny), img_cols)
+        A = ops.cat([scatter(A, np.arange(N)) + from_plate(cp, n),
+                     scatter(wing_p, np.arange(N)) + from_plate(plate.cp, ny)], axis=0)
         rhs = ops.cat([rhs, plate.rhs])
     coupling_info = None
     if coupling is None:
