@@ -39,6 +39,10 @@ class CFDError(RuntimeError):
     """An OpenFOAM tool is missing or failed (the message names the tool and the case folder)."""
 
 
+class Diverged(CFDError):
+    """A solver stopped on a floating-point exception: the solution diverged."""
+
+
 def openfoam_available() -> str | None:
     """None if every OpenFOAM tool the solver needs is on PATH (and mpirun for parallel runs),
     else a sentence saying what is missing."""
@@ -180,8 +184,10 @@ def run_checked(args: Sequence[str], case: Path, log_name: str, cores: int = 1, 
     """:func:`run_tool`, an error naming the tool, the case and the log's last line if it fails."""
     rc = run_tool(args, case, log_name, cores, **kw)
     if rc != 0:
-        fpe = " (a floating-point exception: the solution diverged)" if rc in (-8, 136) else ""
-        raise CFDError(f"{args[0]} failed (exit {rc}){fpe} in {case}: {last_error(case / log_name)}")
+        diverged = rc in (-8, 136)
+        fpe = " (a floating-point exception: the solution diverged)" if diverged else ""
+        raise (Diverged if diverged else CFDError)(
+            f"{args[0]} failed (exit {rc}){fpe} in {case}: {last_error(case / log_name)}")
 
 
 def last_error(log: Path) -> str:

@@ -275,16 +275,16 @@ def run_polar(make_section, angles, mesh: str | MeshLevel = "default", out: Path
     """A polar sweep by continuation: ``make_section(alpha)`` at each of ``angles`` in increasing
     order, each run started from the last converged one (turned by the difference of the
     angles, :mod:`.initial`), the first from the uniform stream.  Returns {alpha: result}, with
-    the :class:`NotConverged` (or the :class:`MeshError`) in place of each run that missed the
-    criterion (or whose mesh was refused): never a result; the next angle starts from the last
-    converged one."""
+    the :class:`NotConverged` (or the :class:`MeshError`, or :class:`foam.Diverged`) in place of
+    each run that missed the criterion (or whose mesh was refused, or which diverged): never a
+    result; the next angle starts from the last converged one."""
     out_runs: dict = {}
     prev, prev_a = None, None
     for a in sorted(float(x) for x in angles):
         try:
             r = run_section(make_section(a), mesh, out, cores, progress=progress, start_from=prev,
                             rotate_deg=0.0 if prev is None else a - prev_a, **kw)
-        except (NotConverged, MeshError) as e:
+        except (NotConverged, MeshError, foam.Diverged) as e:
             if progress:
                 progress(f"cfd: {a:g} deg gave no result: {str(e).splitlines()[0][:200]}")
             out_runs[a] = e
