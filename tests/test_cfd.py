@@ -320,6 +320,33 @@ def test_the_nlr7301_contours_make_the_published_slot():
     assert r.elements[1].trailing_edge[1] < s.elements[1].trailing_edge[1] - 0.15
 
 
+def test_a_polar_goes_on_from_the_last_converged_angle(monkeypatch):
+    """run_polar: a missed criterion, a refused mesh or a diverged solver is recorded, never a
+    result, and the next angle starts from the last converged run, turned by the difference."""
+    import winglap.aero.cfd.run as run
+    from winglap.aero.cfd.foam import Diverged
+    from winglap.aero.cfd.mesh import MeshError
+
+    calls = []
+
+    def fake(section, mesh, out, cores, progress=None, start_from=None, rotate_deg=0.0, **kw):
+        a = section
+        calls.append((a, None if start_from is None else start_from["alpha"], rotate_deg))
+        if a == 2.0:
+            raise run.NotConverged("not converged", {"converged": False})
+        if a == 3.0:
+            raise MeshError("refused")
+        if a == 4.0:
+            raise Diverged("diverged")
+        return {"alpha": a, "converged": True, "case": f"case{a}"}
+
+    monkeypatch.setattr(run, "run_section", fake)
+    out = run.run_polar(lambda a: a, [5.0, 1.0, 2.0, 3.0, 4.0], "coarse", "out")
+    assert [type(out[a]).__name__ for a in (1.0, 2.0, 3.0, 4.0, 5.0)] == \
+        ["dict", "NotConverged", "MeshError", "Diverged", "dict"]
+    assert calls == [(1.0, None, 0.0), (2.0, 1.0, 1.0), (3.0, 1.0, 2.0), (4.0, 1.0, 3.0), (5.0, 1.0, 4.0)]
+
+
 @pytest.mark.slow
 @needs_foam
 def test_a_run_started_from_its_neighbour_converges_sooner_to_the_same_flow(tmp_path):
