@@ -195,7 +195,7 @@ class ViscousModel(AeroModel):
                                           dumping=self.dumping)
         cdpa = cdpa + gurney_drag(d["gurney_mm"]) * sum(chords) * d["span"]
         if plate is not None:
-            info["endplate_CDA"] = endplate_friction_area(d, plate, speed, NU_AIR)
+            info["endplate_CDA"] = endplate_friction_area(plate, speed, NU_AIR)
             cdpa = cdpa + info["endplate_CDA"]
         info.update(chords=chords, Re=Re)
         return res, cdpa, info

@@ -135,13 +135,17 @@ def lattice(elements: Sequence[Element], plan: Planform, panelling: Panelling = 
             S[np.arange(len(cols)), cols] = 1.0
             return ops.matvec(M, ops.const(S))
 
+        def from_plate(kernel, tgt, *normal):
+            """``kernel`` at the targets ``tgt`` per unit circulation of every unknown: the plate's."""
+            return scatter(kernel(ops, _diffs(ops, *tgt, plate.sources, h2), plate.sources, images, *normal),
+                           plate.cols)
+
         def wash(kernel, tgt, *normal):
             """``kernel`` at the targets ``tgt`` per unit circulation of every unknown: wing and plate."""
             M = kernel(ops, _diffs(ops, *tgt, real, None), real, _REAL, *normal)
             if ground:
                 M = M + _cols(ops, kernel(ops, _diffs(ops, *tgt, img, h2), img, _IMAGE, *normal), img_cols)
-            return scatter(M, np.arange(N)) + scatter(
-                kernel(ops, _diffs(ops, *tgt, plate.sources, h2), plate.sources, images, *normal), plate.cols)
+            return scatter(M, np.arange(N)) + from_plate(kernel, tgt, *normal)
 
     # --- right-hand side: the free stream through the local surface normal
     tw = plan.twist * ops.const(eta_p) - plan.washout * ops.const(eta_p**2)
@@ -156,17 +160,8 @@ def lattice(elements: Sequence[Element], plan: Planform, panelling: Panelling = 
     if plate is not None:
         # the wing's control points (A, with its section correction) and the plate's (normal y)
         # against every unknown: wing and plate
-        ny = (0.0, 1.0, 0.0)
-
-        def from_plate(tgt, normal):
-            M = _normalwash(ops, _diffs(ops, *tgt, plate.sources, h2), plate.sources, images, normal)
-            return scatter(M, plate.cols)
-
-        wing_p = _normalwash(ops, _diffs(ops, *plate.cp, real, None), real, _REAL, ny)
-        if ground:
-            wing_p = wing_p + _cols(ops, _normalwash(ops, _diffs(ops, *plate.cp, img, h2), img, _IMAGE, ny), img_cols)
-        A = ops.cat([scatter(A, np.arange(N)) + from_plate(cp, n),
-                     scatter(wing_p, np.arange(N)) + from_plate(plate.cp, ny)], axis=0)
+        A = ops.cat([scatter(A, np.arange(N)) + from_plate(_normalwash, cp, n),
+                     wash(_normalwash, plate.cp, (0.0, 1.0, 0.0))], axis=0)
         rhs = ops.cat([rhs, plate.rhs])
     coupling_info = None
     if coupling is None:
@@ -202,8 +197,7 @@ def lattice(elements: Sequence[Element], plan: Planform, panelling: Panelling = 
         dimg = _diffs(ops, *bm, img, h2)
         u = ops.matvec(_cols(ops, _bound_u(ops, dimg, img, _IMAGE), img_cols), gamma)
     if plate is not None:  # the plates' and bridges' bound vortices (and their images)
-        u = u + ops.matvec(scatter(_bound_u(ops, _diffs(ops, *bm, plate.sources, h2), plate.sources, images),
-                                   plate.cols), gamma_all)
+        u = u + ops.matvec(from_plate(_bound_u, bm), gamma_all)
     lift_p = 2.0 * gamma * (1.0 + u) * dy  # L / q per half-span panel (q = 1/2)
     CLA = 2.0 * ops.sum(lift_p)
 

@@ -86,7 +86,7 @@ def wing_endplate(d: Mapping[str, Any], elements: list[Element]) -> Endplate:
                     camber_top=d["endplate_camber_1"], camber_bottom=d["endplate_camber_2"])
 
 
-def endplate_friction_area(d: Mapping[str, Any], plate: Endplate, speed: float, nu: float):
+def endplate_friction_area(plate: Endplate, speed: float, nu: float):
     """Skin-friction drag / q [m^2] of both endplates, both faces: a fully turbulent flat plate,
     Cf = 0.455 / (log10 Re)^2.58 on the plate's chord (Prandtl and Schlichting; H. Schlichting,
     *Boundary-Layer Theory*, 7th ed., 1979, eq. 21.16), on its chord times its height."""
