@@ -22,14 +22,9 @@ import numpy as np
 
 from . import foam
 from .plots import latest_time, read_field
+from .section import nose_up
 
 FIELDS = (("U", 3), ("p", 1), ("k", 1), ("omega", 1), ("nut", 1))
-
-
-def _rotation(deg: float) -> np.ndarray:
-    """The nose-up (clockwise in x-z) rotation of contour_section, acting on (x, z) columns."""
-    a = np.radians(deg)
-    return np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])
 
 
 def _internal(values: np.ndarray, ncomp: int) -> str:
@@ -54,7 +49,7 @@ def map_initial(case: Path, source: Path, rotate_deg: float = 0.0) -> dict:
     c_tgt, _ = read_field(case / "0" / "C", 3)
     for p in (case / "0").glob("C*"):
         p.unlink()
-    R = _rotation(rotate_deg)
+    R = nose_up(rotate_deg)
     xz = c_tgt[:, [0, 1]] @ R  # R^T x: the target's points in the neighbour's frame
     dist, idx = cKDTree(c_src[:, [0, 1]]).query(xz)
     for name, ncomp in FIELDS:

@@ -170,6 +170,13 @@ def wing_section(theta, space: DesignSpace = REAR_WING, clearance: float = vlm.H
 # ----------------------------------------------------------------------------
 # NACA 0012 (validation)
 # ----------------------------------------------------------------------------
+def nose_up(deg: float) -> np.ndarray:
+    """The rotation of a section nose-up by ``deg`` about the origin (x aft, z up: the trailing
+    edge moves down), acting on (x, z) column vectors."""
+    a = np.radians(deg)
+    return np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])
+
+
 def naca0012_section(alpha_deg: float, chord: float = 1.0, reynolds: float = 6.0e6,
                      speed: float = 60.0) -> Section:
     """NACA 0012 in free air at ``alpha_deg``, the airfoil rotated nose-up in a horizontal stream.
@@ -180,8 +187,7 @@ def naca0012_section(alpha_deg: float, chord: float = 1.0, reynolds: float = 6.0
     """
     x = 0.5 * (1.0 - np.cos(np.linspace(0.0, np.pi, N_SURFACE + 1)))
     yt = 0.6 * (0.2969 * np.sqrt(x) - 0.1260 * x - 0.3516 * x**2 + 0.2843 * x**3 - 0.1015 * x**4)
-    a = np.radians(alpha_deg)
-    rot = np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])  # nose up: TE moves down
+    rot = nose_up(alpha_deg)
 
     def place(z):
         return chord * np.stack([x, z], axis=1) @ rot.T
@@ -223,8 +229,7 @@ def contour_section(name: str, contours: dict, alpha_deg: float, c_ref: float = 
     in units of ``c_ref``), the whole section rotated nose-up by ``alpha_deg`` about the origin
     in a horizontal stream (as :func:`naca0012_section`); moment about ``moment_point`` (in
     contour units, rotated with the section); nu from the Reynolds number on ``c_ref``."""
-    a = np.radians(alpha_deg)
-    rot = np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])  # nose up: TE moves down
+    rot = nose_up(alpha_deg)
     els = []
     for el_name, pts in contours.items():
         e = outline_from_contour(el_name, pts, c_ref)
