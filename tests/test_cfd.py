@@ -223,10 +223,15 @@ def test_bad_cfd_input_is_one_line_and_a_non_zero_exit():
 # -- validation (slow) ------------------------------------------------------------
 # The runs go to WINGLAP_CFD_TEST_OUT if set (a second session then reuses the cached runs), else
 # to a fresh temporary folder; WINGLAP_CFD_TEST_CORES sets the cores (default 1).
+def _table(name: str, header: str) -> np.ndarray:
+    """The numbers of tests/data/``name`` (comment lines ``#``), whose column line is ``header``."""
+    rows = [ln for ln in (DATA / name).read_text().splitlines() if ln and not ln.startswith("#")]
+    assert rows[0] == header
+    return np.array([[float(v) for v in r.split(",")] for r in rows[1:]])
+
+
 def _ladson() -> dict[str, np.ndarray]:
-    rows = [ln for ln in (DATA / "naca0012_ladson.csv").read_text().splitlines() if ln and not ln.startswith("#")]
-    assert rows[0] == "alpha_deg,cl,cd"
-    a = np.array([[float(v) for v in r.split(",")] for r in rows[1:]])
+    a = _table("naca0012_ladson.csv", "alpha_deg,cl,cd")
     return {"alpha": a[:, 0], "cl": a[:, 1], "cd": a[:, 2]}
 
 
@@ -284,9 +289,7 @@ def test_naca0012_lift_slope_from_4_to_10_deg_is_ladsons_within_5_percent(cfd_ou
 
 def _nlr7301() -> dict[str, np.ndarray]:
     """The measured lift of NLR 7301 with its flap (tests/data/nlr7301_flap.csv)."""
-    rows = [ln for ln in (DATA / "nlr7301_flap.csv").read_text().splitlines() if ln and not ln.startswith("#")]
-    assert rows[0] == "alpha_deg,cl"
-    a = np.array([[float(v) for v in r.split(",")] for r in rows[1:]])
+    a = _table("nlr7301_flap.csv", "alpha_deg,cl")
     return {"alpha": a[:, 0], "cl": a[:, 1]}
 
 
@@ -295,13 +298,8 @@ def nlr7301_section(alpha_deg: float):
     experiment's Reynolds number on the clean chord (2.51e6), c = 1 m, free air."""
     from winglap.aero.cfd.section import contour_section
 
-    def load(name):
-        rows = [ln for ln in (DATA / f"nlr7301_{name}_ecarp.csv").read_text().splitlines()
-                if ln and not ln.startswith("#")]
-        assert rows[0] == "x,z"
-        return np.array([[float(v) for v in r.split(",")] for r in rows[1:]])
-
-    return contour_section("nlr7301", {"main": load("main"), "flap": load("flap")}, alpha_deg, 1.0, 2.51e6)
+    contours = {e: _table(f"nlr7301_{e}_ecarp.csv", "x,z") for e in ("main", "flap")}
+    return contour_section("nlr7301", contours, alpha_deg, 1.0, 2.51e6)
 
 
 #: the sweep of the validation: every measured angle's neighbourhood up to and past maximum lift
