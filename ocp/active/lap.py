@@ -459,7 +459,7 @@ class ActiveLapOCP:
         if self._warm_solver is None:
             # MUMPS without its permutation and scaling pass for warm solves, as the fixed wing's
             # (winglap.ocp.solver.settings.WARM_MUMPS: a short warm solve's analysis ~10x cheaper)
-            linear = WARM_MUMPS if self.ipopt.linear_solver == "mumps" else {}
+            linear = WARM_MUMPS if self.ipopt.uses_mumps() else {}
             self._warm_solver = self._variant("active_lap_warm", dict(
                 {k: v for k, v in linear.items() if k not in self.ipopt.extra},
                 warm_start_init_point="yes", mu_init=1e-6, warm_start_bound_push=1e-9,

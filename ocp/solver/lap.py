@@ -427,7 +427,7 @@ class LapOCP:
     def warm_ipopt_options(self) -> dict:
         """The Ipopt options the warm re-solves add to the cold ones (``IpoptSettings.extra``
         overrides the MUMPS settings)."""
-        linear = WARM_MUMPS if self.ipopt.linear_solver == "mumps" else {}
+        linear = WARM_MUMPS if self.ipopt.uses_mumps() else {}
         return dict({k: v for k, v in linear.items() if k not in self.ipopt.extra},
                     warm_start_init_point="yes", mu_init=1e-6,
                     max_iter=int(self.ipopt.warm_fallback_after or self.ipopt.max_iter),

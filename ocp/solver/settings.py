@@ -7,6 +7,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from winglap.ocp.solver.levelkkt import default_linear_solver as _default_linear_solver
+from winglap.ocp.solver.levelkkt import ipopt_linear_options
+
 OK_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
@@ -30,7 +33,9 @@ class IpoptSettings:
     max_iter: int = 3000
     mu_strategy: str = "adaptive"
     print_level: int = 0
-    linear_solver: str = "mumps"
+    # "levelkkt" (winglap's level-set LDL^T behind Ipopt's MA27 interface, the default; MUMPS where
+    # it cannot be compiled), "mumps", or any linear solver Ipopt knows (winglap.ocp.solver.levelkkt)
+    linear_solver: str = field(default_factory=lambda: _default_linear_solver())
     extra: dict = field(default_factory=dict)
     # cold starts: abandon a start after this many iterations and try the next guess
     # (0 disables restarts); the friction margins of the next guesses' speed profiles
@@ -66,6 +71,10 @@ class IpoptSettings:
     # at most 4; see winglap.ocp.solver.race.eval_threads)
     threads: int | None = None
 
+    def uses_mumps(self) -> bool:
+        """Whether the solves factorise with MUMPS (chosen, or the level-set solver's fallback)."""
+        return self.options()["linear_solver"] == "mumps"
+
     def options(self) -> dict:
         """The Ipopt options of a cold solve."""
         o = {
@@ -75,9 +84,9 @@ class IpoptSettings:
             "max_iter": self.max_iter,
             "mu_strategy": self.mu_strategy,
             "print_level": self.print_level,
-            "linear_solver": self.linear_solver,
             "sb": "yes",
         }
+        o.update(ipopt_linear_options(self.linear_solver))
         if self.mu_strategy == "adaptive":
             o["adaptive_mu_globalization"] = self.mu_globalization
         o.update(self.extra)

@@ -1,0 +1,204 @@
+"""The level-set KKT solver (ocp/solver/levelkkt.c) against dense linear algebra, and the lap
+solved through it against Ipopt + MUMPS."""
+import ctypes as C
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from winglap.ocp.solver import levelkkt
+
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+
+
+@pytest.fixture(scope="module")
+def lib():
+    path = levelkkt.library_path()
+    if path is None:
+        pytest.skip("no C compiler: the level-set solver cannot be built")
+    return C.CDLL(str(path))
+
+
+def _ip(a):
+    return a.ctypes.data_as(C.POINTER(C.c_int))
+
+
+def _dp(a):
+    return a.ctypes.data_as(C.POINTER(C.c_double))
+
+
+def factor_solve(lib, n, irn, icn, vals, rhs, pivtol=1e-8, la_factor=5, liw_factor=5):
+    """MA27's calling sequence as Ipopt makes it (analysis, factorisation with the memory
+    retries, one solve): ``(x, negative eigenvalues, flag)``."""
+    icntl = np.zeros(30, np.int32)
+    cntl = np.zeros(5)
+    lib.ma27id_(_ip(icntl), _dp(cntl))
+    cntl[0] = pivtol
+    N, NZ = C.c_int(n), C.c_int(len(irn))
+    ikeep, iw1 = np.zeros(3 * n, np.int32), np.zeros(2 * n, np.int32)
+    nsteps, iflag, ops = C.c_int(0), C.c_int(0), C.c_double(0)
+    info = np.zeros(20, np.int32)
+    iw = np.zeros(2 * len(irn) + 3 * n + 1, np.int32)
+    liw = C.c_int(len(iw))
+    lib.ma27ad_(C.byref(N), C.byref(NZ), _ip(irn), _ip(icn), _ip(iw), C.byref(liw), _ip(ikeep), _ip(iw1),
+                C.byref(nsteps), C.byref(iflag), _ip(icntl), _dp(cntl), _ip(info), C.byref(ops))
+    assert info[0] == 0, info
+    la, liwv = max(len(irn), int(la_factor * info[4])), int(liw_factor * info[5])
+    for _ in range(20):
+        A = np.zeros(la)
+        A[:len(vals)] = vals
+        iw = np.zeros(liwv, np.int32)
+        LA, LIW, maxfrt = C.c_int(la), C.c_int(liwv), C.c_int(0)
+        lib.ma27bd_(C.byref(N), C.byref(NZ), _ip(irn), _ip(icn), _dp(A), C.byref(LA), _ip(iw), C.byref(LIW),
+                    _ip(ikeep), C.byref(nsteps), C.byref(maxfrt), _ip(iw1), _ip(icntl), _dp(cntl), _ip(info))
+        if info[0] == -4:
+            la = 2 * int(info[1])
+        elif info[0] == -3:
+            liwv = 2 * int(info[1])
+        else:
+            break
+    neg, flag = int(info[14]), int(info[0])
+    x = rhs.copy()
+    if flag == 0:
+        work = np.zeros(maxfrt.value + 1)
+        lib.ma27cd_(C.byref(N), _dp(A), C.byref(LA), _ip(iw), C.byref(LIW), _dp(work), C.byref(maxfrt), _dp(x),
+                    _ip(iw1), C.byref(nsteps), _ip(icntl), _ip(info))
+    return x, neg, flag
+
+
+def kkt_chain(rng, nodes, nx, nc, closed):
+    """A KKT-like matrix of a chain of nodes (closed into a ring or not): an indefinite Hessian
+    block per node and constraints coupling each node to the next, its rows shuffled."""
+    n = nodes * (nx + nc)
+    M = np.zeros((n, n))
+    for k in range(nodes):
+        o = k * (nx + nc)
+        H = rng.standard_normal((nx, nx))
+        M[o:o + nx, o:o + nx] += H + H.T
+        J = rng.standard_normal((nc, nx))
+        M[o + nx:o + nx + nc, o:o + nx] = J
+        M[o:o + nx, o + nx:o + nx + nc] = J.T
+        k2 = (k + 1) % nodes
+        if k2 == 0 and not closed:
+            continue
+        o2 = k2 * (nx + nc)
+        J2 = rng.standard_normal((nc, nx))
+        M[o + nx:o + nx + nc, o2:o2 + nx] = J2
+        M[o2:o2 + nx, o + nx:o + nx + nc] = J2.T
+    p = rng.permutation(n)
+    return M[p][:, p]
+
+
+def triplets(M, extra_diagonal=True):
+    """Lower triangle in 1-based triplets, plus a second (zero) diagonal entry per row, as Ipopt
+    passes the regularisation."""
+    L = sp.tril(sp.coo_matrix(M)).tocoo()
+    n = M.shape[0]
+    irn, icn, val = L.row + 1, L.col + 1, L.data
+    if extra_diagonal:
+        irn, icn, val = np.r_[irn, np.arange(1, n + 1)], np.r_[icn, np.arange(1, n + 1)], np.r_[val, np.zeros(n)]
+    return irn.astype(np.int32), icn.astype(np.int32), val.astype(float)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_inertia_and_solution_match_dense_linear_algebra(lib, seed):
+    rng = np.random.default_rng(seed)
+    nodes = int(rng.integers(3, 80))
+    M = kkt_chain(rng, nodes, int(rng.integers(2, 7)), int(rng.integers(1, 3)), closed=seed % 3 != 0)
+    irn, icn, val = triplets(M)
+    b = rng.standard_normal(M.shape[0])
+    x, neg, flag = factor_solve(lib, M.shape[0], irn, icn, val, b, pivtol=1e-3)
+    ev = np.linalg.eigvalsh(M)
+    assert np.abs(ev).min() > 1e-9 * np.abs(ev).max(), "the test matrix should be regular"
+    assert flag == 0
+    assert neg == int((ev < 0).sum())
+    assert np.linalg.norm(M @ x - b) <= 1e-10 * np.linalg.norm(b) * np.abs(ev).max() / np.abs(ev).min()
+
+
+def test_a_singular_matrix_is_reported_with_its_rank(lib):
+    rng = np.random.default_rng(5)
+    M = kkt_chain(rng, 30, 3, 2, closed=True)
+    M[:, 7] = M[7, :] = 0.0  # one row and column entirely zero: rank n - 1
+    irn, icn, val = triplets(M)
+    keep = ~((irn == 8) | (icn == 8))
+    _, _, flag = factor_solve(lib, M.shape[0], irn[keep], icn[keep], val[keep], np.ones(M.shape[0]))
+    assert flag == 3  # MA27's "rank deficient": Ipopt then regularises
+
+
+def test_too_little_memory_asks_for_more(lib):
+    """A factorisation that does not fit in A says so (-4) with a size, and fits when given it."""
+    rng = np.random.default_rng(2)
+    M = kkt_chain(rng, 40, 5, 2, closed=True)
+    irn, icn, val = triplets(M)
+    b = rng.standard_normal(M.shape[0])
+    x, neg, flag = factor_solve(lib, M.shape[0], irn, icn, val, b, la_factor=0.05, liw_factor=0.05)
+    assert flag == 0
+    assert np.linalg.norm(M @ x - b) <= 1e-8 * np.linalg.norm(b) * np.linalg.cond(M)
+
+
+def test_isolated_rows_and_several_components(lib):
+    """A block-diagonal matrix of two rings and a diagonal part (rows with no neighbour)."""
+    rng = np.random.default_rng(9)
+    A1, A2 = kkt_chain(rng, 25, 4, 2, True), kkt_chain(rng, 12, 3, 1, False)
+    D = np.diag(rng.uniform(0.5, 2.0, 40) * rng.choice([-1.0, 1.0], 40))
+    M = sp.block_diag([A1, D, A2]).toarray()
+    irn, icn, val = triplets(M)
+    b = rng.standard_normal(M.shape[0])
+    x, neg, flag = factor_solve(lib, M.shape[0], irn, icn, val, b, pivtol=1e-3)
+    ev = np.linalg.eigvalsh(M)
+    assert flag == 0 and neg == int((ev < 0).sum())
+    assert np.linalg.norm(M @ x - b) <= 1e-9 * np.linalg.norm(b) * np.linalg.cond(M)
+
+
+def test_the_settings_select_it_and_mumps_stays_selectable(monkeypatch):
+    from winglap.ocp.solver.settings import IpoptSettings
+
+    if levelkkt.library_path() is None:
+        pytest.skip("no C compiler")
+    o = IpoptSettings().options()
+    assert o["linear_solver"] == "ma27" and o["hsllib"].endswith(".so")
+    assert IpoptSettings(linear_solver="mumps").options()["linear_solver"] == "mumps"
+    monkeypatch.setenv("WINGLAP_LINEAR_SOLVER", "mumps")
+    assert IpoptSettings().options()["linear_solver"] == "mumps"
+    monkeypatch.setenv("WINGLAP_LINEAR_SOLVER", "pardiso")
+    with pytest.raises(ValueError, match="WINGLAP_LINEAR_SOLVER"):
+        IpoptSettings()
+
+
+def _solve(track, ds, linear_solver, theta=None):
+    from winglap import REAR_WING, LapOCP
+    from winglap.ocp.solver.settings import IpoptSettings
+
+    ocp = LapOCP(track, ds=ds, ipopt=IpoptSettings(linear_solver=linear_solver, race=False))
+    return ocp, ocp.solve(REAR_WING.baseline if theta is None else theta)
+
+
+def test_the_lap_and_its_gradient_are_mumps_ones():
+    """synthetic-3100 at ds 8: the same lap time to 1e-6 s, the same multiplier gradient to 1e-6
+    relative, and a warm re-solve after a design change lands on MUMPS's warm answer."""
+    if levelkkt.library_path() is None:
+        pytest.skip("no C compiler")
+    ocp_m, rm = _solve("synthetic-3100", 8.0, "mumps")
+    ocp_l, rl = _solve("synthetic-3100", 8.0, "levelkkt")
+    assert abs(rl.lap_time - rm.lap_time) < 1e-6
+    g_m, g_l = np.asarray(rm.dT_dtheta), np.asarray(rl.dT_dtheta)
+    assert np.abs(g_l - g_m).max() <= 1e-6 * np.abs(g_m).max()
+    theta = dict(flap1_deg=float(dict(zip(ocp_m.space.names, ocp_m.space.baseline))["flap1_deg"]) + 1.0)
+    wm, wl = ocp_m.solve(theta, warm=True), ocp_l.solve(theta, warm=True)
+    assert abs(wl.lap_time - wm.lap_time) < 1e-6
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("track,ds", [("synthetic-3100", 2.0), ("Catalunya", 2.5), ("Monza", 2.5)])
+def test_the_same_laps_on_three_tracks(track, ds, shared_tracks):
+    """Lap times equal to 1e-6 s and gradients to 1e-6 relative, cold, one process."""
+    if levelkkt.library_path() is None:
+        pytest.skip("no C compiler")
+    if track != "synthetic-3100":
+        track = str(shared_tracks / f"{track}.csv")
+    _, rm = _solve(track, ds, "mumps")
+    _, rl = _solve(track, ds, "levelkkt")
+    assert abs(rl.lap_time - rm.lap_time) < 1e-6
+    g_m, g_l = np.asarray(rm.dT_dtheta), np.asarray(rl.dT_dtheta)
+    assert np.abs(g_l - g_m).max() <= 1e-6 * np.abs(g_m).max()
+
