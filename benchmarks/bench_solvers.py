@@ -1,5 +1,5 @@
 """Solver benchmark: the cold lap solve with other linear solvers, orderings, barrier settings
-and the structure-exploiting fatrop. Prints medians and ratios to today's default.
+and the structure-exploiting fatrop. Prints medians and ratios to Ipopt + MUMPS ("mumps").
 
 Every candidate starts from the same quasi-steady guess (friction margin 0.9) in one process,
 without racing or restarts. Per candidate and track: wall time of the solver call, iterations,
@@ -10,7 +10,7 @@ CasADi's derivatives of the SX-expanded stage-wise NLP (:mod:`winglap.ocp.solver
 compare its solver time, not its evaluation time. Results: docs/solver_candidates.md.
 
     python benchmarks/bench_solvers.py [--tracks synthetic-3100:2,Catalunya:2.5,Monza:2.5]
-        [--repeat 1] [--candidates default,amd,...|all] [--max-iter 500] [--fatrop-max-nodes 3000]
+        [--repeat 1] [--candidates levelkkt,mumps,amd,...|all] [--max-iter 500] [--fatrop-max-nodes 3000]
 """
 from __future__ import annotations
 
@@ -37,9 +37,12 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "tracks"
 DEFAULT_TRACKS = "synthetic-3100:2,Catalunya:2.5,Monza:2.5"
 
-#: the Ipopt candidates: name -> (what it is, the Ipopt options over today's)
+#: the Ipopt candidates: name -> (what it is, the Ipopt options over the default ones; the linear
+#: solver MUMPS unless the options name another)
 IPOPT_CANDIDATES = {
-    "default": ("Ipopt + MUMPS, today's options (ordering chosen by MUMPS)", {}),
+    "levelkkt": ("Ipopt + winglap's level-set LDL^T (through Ipopt's MA27 interface): the default",
+                 {"linear_solver": "levelkkt"}),
+    "mumps": ("Ipopt + MUMPS, the default options (ordering chosen by MUMPS)", {}),
     "amd": ("MUMPS ordering AMD (ICNTL(7) = 0)", {"mumps_pivot_order": 0}),
     "pord": ("MUMPS ordering PORD (ICNTL(7) = 4)", {"mumps_pivot_order": 4}),
     "metis": ("MUMPS ordering METIS (ICNTL(7) = 5)", {"mumps_pivot_order": 5}),
@@ -57,14 +60,15 @@ IPOPT_CANDIDATES = {
 }
 #: the same options on the NLP compiled to C (winglap.ocp.solver.compiled; built once, cached)
 COMPILED = {
-    "compiled": ("the NLP compiled to C, the default options", {}),
+    "compiled-levelkkt": ("the NLP compiled to C, the level-set LDL^T", {"linear_solver": "levelkkt"}),
+    "compiled": ("the NLP compiled to C, MUMPS", {}),
     "compiled-no-refinement": ("the NLP compiled to C, min_refinement_steps 0", {"min_refinement_steps": 0}),
 }
 FATROP = {
     "fatrop": ("fatrop (Riccati recursion) on the stage-wise NLP", {}),
     "ipopt-stagewise": ("Ipopt + MUMPS on the same stage-wise NLP (reference for fatrop)", {}),
 }
-DEFAULT_CANDIDATES = "default,warm-mumps,monotone,fatrop"
+DEFAULT_CANDIDATES = "levelkkt,mumps,compiled-levelkkt,compiled"
 ALL_CANDIDATES = ",".join([*IPOPT_CANDIDATES, *COMPILED, *FATROP])
 
 
@@ -123,7 +127,9 @@ def run_ipopt(track, ds: float, options: dict, max_iter: int, compiled: bool = F
               node_code: str | None = None) -> dict:
     """One cold Ipopt solve of the lap NLP with ``options`` over today's (``compiled``: the NLP
     compiled to C, its build or cache lookup excluded)."""
-    settings = IpoptSettings(race=False, restart_after=0, max_iter=max_iter, extra=options)
+    options = dict(options)
+    settings = IpoptSettings(race=False, restart_after=0, max_iter=max_iter,
+                             linear_solver=options.pop("linear_solver", "mumps"), extra=options)
     old = os.environ.get("WINGLAP_NODE_CODE")
     if node_code is not None:  # read when the derivatives are built
         os.environ["WINGLAP_NODE_CODE"] = node_code
@@ -149,7 +155,8 @@ def run_ipopt(track, ds: float, options: dict, max_iter: int, compiled: bool = F
 
 def run_stagewise(track, ds: float, which: str, max_iter: int) -> dict:
     """One cold solve of the stage-wise NLP by fatrop or by Ipopt (build time excluded)."""
-    ocp = LapOCP(track, ds, ipopt=IpoptSettings(race=False, restart_after=0, max_iter=max_iter))
+    ocp = LapOCP(track, ds, ipopt=IpoptSettings(race=False, restart_after=0, max_iter=max_iter,
+                                                linear_solver="mumps"))
     theta = ocp.space.baseline
     p = ocp.model.outputs(theta) if ocp.parameter_route else theta
     sw = stagewise.stagewise_nlp(ocp.tr, ocp.car)
@@ -181,11 +188,11 @@ def median_of(runs: list[dict]) -> dict:
 
 
 def print_table(track_name: str, ds: float, rows: dict) -> None:
-    base = rows.get("default")
+    base = rows.get("mumps")
     print(f"\n{track_name} ds {ds:g} (medians of {next(iter(rows.values()))['n']} run(s))")
-    print(f"{'candidate':16s} {'wall s':>8s} {'x dflt':>7s} {'iter':>5s} {'eval s':>7s} "
-          f"{'solver s':>8s} {'ms/it':>7s} {'x dflt':>7s} {'cpu ms/it':>9s} {'x dflt':>7s} {'lap s':>12s} "
-          f"{'dT vs dflt':>11s}  status")
+    print(f"{'candidate':16s} {'wall s':>8s} {'x mumps':>7s} {'iter':>5s} {'eval s':>7s} "
+          f"{'solver s':>8s} {'ms/it':>7s} {'x mumps':>7s} {'cpu ms/it':>9s} {'x mumps':>7s} {'lap s':>12s} "
+          f"{'dT vs mumps':>11s}  status")
     for name, m in rows.items():
         if "error" in m:
             print(f"{name:16s} error: {m['error']}")

@@ -202,3 +202,23 @@ def test_the_same_laps_on_three_tracks(track, ds, shared_tracks):
     g_m, g_l = np.asarray(rm.dT_dtheta), np.asarray(rl.dT_dtheta)
     assert np.abs(g_l - g_m).max() <= 1e-6 * np.abs(g_m).max()
 
+
+
+def test_dense_rows_as_in_the_simultaneous_nlp(lib):
+    """A ring with a few variables coupled to every node (the design of the lap-and-design NLP):
+    they are carried as a border, and the factorisation stays exact."""
+    rng = np.random.default_rng(4)
+    R = kkt_chain(rng, 60, 4, 2, True)
+    n0, nd = R.shape[0], 5
+    M = np.zeros((n0 + nd, n0 + nd))
+    M[:n0, :n0] = R
+    C_ = rng.standard_normal((nd, n0)) * (rng.uniform(size=(nd, n0)) < 0.6)
+    M[n0:, :n0], M[:n0, n0:] = C_, C_.T
+    H = rng.standard_normal((nd, nd))
+    M[n0:, n0:] = H + H.T
+    irn, icn, val = triplets(M)
+    b = rng.standard_normal(M.shape[0])
+    x, neg, flag = factor_solve(lib, M.shape[0], irn, icn, val, b, pivtol=1e-3)
+    ev = np.linalg.eigvalsh(M)
+    assert flag == 0 and neg == int((ev < 0).sum())
+    assert np.linalg.norm(M @ x - b) <= 1e-9 * np.linalg.norm(b) * np.linalg.cond(M)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from typing import Any, Callable
@@ -689,6 +690,13 @@ def build_parser() -> argparse.ArgumentParser:
                         help="no progress on stderr, neither bars nor progress lines (default: progress lines, "
                              "and tqdm bars when stderr is a terminal); warnings and errors are still printed")
 
+    def linear_solver_arg(sp):
+        sp.add_argument("--linear-solver", choices=("levelkkt", "mumps"), default=None,
+                        help="the factorisation of Ipopt's KKT systems: levelkkt, winglap's level-set LDL^T "
+                             "(about twice as fast on laps; compiled with $CC once, MUMPS without a "
+                             "compiler), or mumps, Ipopt's own (default: $WINGLAP_LINEAR_SOLVER, else "
+                             "levelkkt; docs/solver.md)")
+
     def track_arg(sp, **kw):
         sp.add_argument("--track", metavar="T", help=TRACK_HELP, **kw)
 
@@ -771,6 +779,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="with --compiled: if the C compiler is missing or fails, solve uncompiled "
                          "(default: an error)")
     so.add_argument("--car", default=None, metavar="FILE.toml", help=car_help)
+    linear_solver_arg(so)
     so.add_argument("--active-aero", action="store_true",
                     help="the movable top flap (DRS) as a control of the lap: the lap with and without it, "
                          "where it opens, the 16-variable gradient (default: the fixed wing; docs/active_aero.md)")
@@ -817,10 +826,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="with --active-aero, " + ZONES_HELP)
     common(we)
     we.add_argument("--car", default=None, metavar="FILE.toml", help=car_help)
+    linear_solver_arg(we)
     we.set_defaults(func=cmd_wedge)
 
     se = season_arguments(sub.add_parser("season", help="one wing for several tracks (weighted lap times)"))
     common(se)
+    linear_solver_arg(se)
     se.set_defaults(func=cmd_season)
 
     sh = sub.add_parser("shoot", help="JAX forward-shooting lap time and its jax.grad")
@@ -839,6 +850,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="skip the OCP solve of the comparison (default: solve it; not with --reference ocp)")
     common(sh)
     sh.add_argument("--car", default=None, metavar="FILE.toml", help=car_help)
+    linear_solver_arg(sh)
     sh.set_defaults(func=cmd_shoot)
 
     ex = sub.add_parser("export-c", help="write the aero models, dynamics and lap NLP as self-contained C")
@@ -881,6 +893,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     args.t_start = t_start  # for total_wall_s
+    if getattr(args, "linear_solver", None):  # for this process and the workers it starts
+        os.environ["WINGLAP_LINEAR_SOLVER"] = args.linear_solver
     from winglap import progress
 
     was_quiet = progress.is_quiet()

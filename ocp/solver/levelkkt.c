@@ -21,6 +21,11 @@
  *     is the count of negative eigenvalues of the 1x1 and 2x2 pivots (Sylvester's law).
  *   - solves: forward and backward substitution level by level.
  *
+ * Dense rows (vertices of a degree far above the mean, such as the design variables of the
+ * simultaneous lap-and-design NLP, coupled to every node) would merge all levels into one; they
+ * are taken out of the graph before the levels are formed and carried, like the cut, through
+ * every block to the last.
+ *
  * Storage: everything the solves need lives in the arrays A and IW that Ipopt owns; the level
  * structure lives in IKEEP. The library keeps no state between calls.
  */
@@ -33,7 +38,8 @@
 #define START_BIT (1 << 29)
 #define BORDER_BIT (1 << 28)
 #define RELEASE_BIT (1 << 27)
-#define VAR_MASK (RELEASE_BIT - 1)
+#define DENSE_BIT (1 << 26)
+#define VAR_MASK (DENSE_BIT - 1)
 #define CUT_MARK (1 << 28)
 #define ISOLATED_CHUNK 16
 #define BK_ALPHA 0.6403882032022076 /* (1 + sqrt(17)) / 8 */
@@ -247,6 +253,31 @@ void ma27ad_(int *N, int *NZ, const int *irn, const int *icn, int *iw, int *liw,
         goto done;
     }
     for (int i = 0; i < n; i++) level[i] = -1;
+    /* dense vertices: out of the graph, into the first level as a border carried to the end */
+    char *dense = calloc((size_t)n, 1);
+    if (!dense) { info[0] = -3; goto done; }
+    int ndense = 0;
+    {
+        double mean = (double)g.ptr[n] / n;
+        double limit = 10.0 * mean > 100.0 ? 10.0 * mean : 100.0;
+        for (int v = 0; v < n; v++)
+            if (g.ptr[v + 1] - g.ptr[v] > limit) { dense[v] = 1; ndense++; }
+        if (ndense > 0 && ndense * 8 < n) {
+            int w = 0;
+            for (int v = 0; v < n; v++) {
+                int start = w;
+                if (!dense[v])
+                    for (int p = g.ptr[v]; p < g.ptr[v + 1]; p++)
+                        if (!dense[g.adj[p]]) g.adj[w++] = g.adj[p];
+                g.ptr[v] = start;
+            }
+            g.ptr[n] = w;
+            for (int v = 0; v < n; v++) if (dense[v]) level[v] = CUT_MARK; /* never visited */
+        } else {
+            for (int v = 0; v < n; v++) dense[v] = 0;
+            ndense = 0;
+        }
+    }
     /* components, isolated vertices gathered in chunks */
     int len = 0, nlev_total = 0;
     int isolated_in_chunk = ISOLATED_CHUNK;
@@ -302,6 +333,10 @@ void ma27ad_(int *N, int *NZ, const int *irn, const int *icn, int *iw, int *liw,
         for (int q = base; q < len; q++) lev_of[order[q]] = nlev_total + level[order[q]];
         nlev_total += nlev;
     }
+    if (nlev_total == 0) nlev_total = 1; /* only dense vertices */
+    for (int v = 0; v < n; v++)
+        if (dense[v]) { order[len++] = v; lev_of[v] = 0; border[v] = 2; }
+    free(dense);
     /* sort by global level (counting sort), interior before frontier inside each level */
     {
         int *cnt = calloc((size_t)nlev_total * 2 + 1, sizeof(int));
@@ -320,6 +355,7 @@ void ma27ad_(int *N, int *NZ, const int *irn, const int *icn, int *iw, int *liw,
             int code = v;
             if (key[v] & 1) code |= FRONT_BIT;
             if (border[v]) code |= BORDER_BIT | FRONT_BIT;
+            if (border[v] == 2) code |= DENSE_BIT;
             order[q] = code;
         }
         /* level starts; estimate of the factor's size without delays */
@@ -465,7 +501,7 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
     for (int q = 0; q < n; q++) {
         if (order[q] & START_BIT) start[nlev++] = q;
         lev[order[q] & VAR_MASK] = nlev - 1;
-        isborder[order[q] & VAR_MASK] = (order[q] & BORDER_BIT) ? 1 : 0;
+        isborder[order[q] & VAR_MASK] = (order[q] & DENSE_BIT) ? 2 : (order[q] & BORDER_BIT) ? 1 : 0;
     }
     start[nlev] = n;
     /* the values, bucketed by the level whose block receives them */
@@ -530,7 +566,9 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
             int r = 0;
             for (int pass = 0; pass < 2; pass++) {
                 for (int p = 0; p < ncarried; p++) {
-                    int keep = isborder[carried[p]] && !released && !last;
+                    /* a cut's border until its component's end, a dense vertex until the last */
+                    int kb = isborder[carried[p]];
+                    int keep = !last && (kb == 2 || (kb == 1 && !released));
                     if (keep != pass) continue;
                     locvar[r] = carried[p]; pos[carried[p]] = r; state[r] = keep; r++;
                 }
