@@ -46,9 +46,9 @@ def test_multiplier_gradient_matches_finite_differences(coarse):
 
 
 def test_node_ordered_kkt_solve_equals_superlu_on_the_matrix(coarse):
-    """The sensitivity's KKT solve (the banded LU of the node-interleaved matrix with the periodic
-    corner by Woodbury) against SuperLU of the KKT matrix itself, for one right-hand side and a
-    block of them."""
+    """The sensitivity's KKT solves (the level-set LDL^T, and the banded LU of the node-interleaved
+    matrix with the periodic corner by Woodbury) against SuperLU of the KKT matrix itself, for
+    one right-hand side and a block of them."""
     import scipy.sparse.linalg as spla
 
     from winglap.ocp.sensitivity.gradient import RegularisationSensitivity
@@ -57,18 +57,26 @@ def test_node_ordered_kkt_solve_equals_superlu_on_the_matrix(coarse):
     last = ocp.last_solution
     sens = RegularisationSensitivity(ocp.tr, ocp.derivatives)
     args = (last.x, r.design, last.lam_g, last.lam_x)
+    from winglap.ocp.sensitivity.kkt import BandedPeriodic, PermutedFactor
+    from winglap.ocp.solver.levelkkt import library_path
+
     K = sens.kkt_matrix(*args)
     fast, ref = sens._kkt(*args), spla.splu(K)
-    assert type(fast).__name__ == "PermutedFactor" and type(fast._lu).__name__ == "BandedFactor"
-    # the banded LU declines a singular matrix (then SuperLU is used, which says so itself)
+    assert type(fast).__name__ == "PermutedFactor"
+    # the level-set LDL^T where its library builds, else the banded LU
+    assert type(fast._lu).__name__ == ("BandedFactor" if library_path() is None else "LevelFactor")
     Ko = sens._matrix(*args, ordered=True)
+    banded = BandedPeriodic(Ko.indices, Ko.indptr, Ko.shape[0])
+    factors = [fast, PermutedFactor(banded.factor(Ko), sens._order)]
+    # both decline a singular matrix (then SuperLU is used, which says so itself)
     Ko.data[:] = 0.0
-    assert sens._banded.factor(Ko) is None
+    assert banded.factor(Ko) is None and sens._level_factor(Ko) is None
     rng = np.random.default_rng(2)
-    for b in (rng.standard_normal(K.shape[0]), rng.standard_normal((K.shape[0], 4))):
-        y, y0 = fast.solve(b), ref.solve(b)
-        assert np.abs(y - y0).max() <= 1e-9 * np.abs(y0).max()
-        assert np.abs(K @ y - b).max() <= 1e-9 * np.abs(b).max()
+    for f in factors:
+        for b in (rng.standard_normal(K.shape[0]), rng.standard_normal((K.shape[0], 4))):
+            y, y0 = f.solve(b), ref.solve(b)
+            assert np.abs(y - y0).max() <= 1e-9 * np.abs(y0).max()
+            assert np.abs(K @ y - b).max() <= 1e-9 * np.abs(b).max()
 
 
 def test_own_lam_p_equals_the_lagrangian_gradient_in_p(coarse):

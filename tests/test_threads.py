@@ -52,12 +52,17 @@ def test_eval_threads_default_and_bad_setting(monkeypatch):
 
 
 def test_warm_solver_mumps_settings_and_user_override(s3100):
-    ocp = LapOCP(s3100, ds=10.0, ipopt=IpoptSettings(threads=1, extra={"mumps_pivot_order": 5}))
+    mumps = dict(threads=1, linear_solver="mumps")
+    ocp = LapOCP(s3100, ds=10.0, ipopt=IpoptSettings(**mumps, extra={"mumps_pivot_order": 5}))
     o = ocp.warm_ipopt_options()
     assert "mumps_pivot_order" not in o  # the user's choice, in the cold options, is kept
     assert o["mumps_scaling"] == WARM_MUMPS["mumps_scaling"] == 0
     assert o["warm_start_init_point"] == "yes"
-    assert LapOCP(s3100, ds=10.0, ipopt=IpoptSettings(threads=1)).warm_ipopt_options()["mumps_pivot_order"] == 0
+    assert LapOCP(s3100, ds=10.0, ipopt=IpoptSettings(**mumps)).warm_ipopt_options()["mumps_pivot_order"] == 0
+    # the level-set solver (the default where it compiles) takes no MUMPS options
+    s = IpoptSettings(threads=1, linear_solver="levelkkt")
+    if not s.uses_mumps():
+        assert not [k for k in LapOCP(s3100, ds=10.0, ipopt=s).warm_ipopt_options() if k.startswith("mumps")]
 
 
 def test_blas_threads_sets_and_restores_every_loaded_openblas(s3100):

@@ -27,7 +27,7 @@ import scipy.sparse.linalg as spla
 
 from winglap.ocp.nlp.derivatives import blocks_to_rows
 from winglap.ocp.nlp.layout import DELTA, FX, NODE_ROWS, NODE_VARS, design_offset, n_variables, node_order
-from winglap.ocp.sensitivity.kkt import BandedPeriodic, KKTPattern, PermutedFactor, bound_sigma
+from winglap.ocp.sensitivity.kkt import BandedPeriodic, KKTPattern, LevelFactorizer, PermutedFactor, bound_sigma
 from winglap.ocp.sensitivity.tangent import Tangent
 
 
@@ -77,6 +77,7 @@ class RegularisationSensitivity:
         self._order = self._node_order()
         self._patterns: dict = {}
         self._banded: BandedPeriodic | None = None
+        self._level = None  # ((n, nnz), LevelFactorizer) of the last pattern
         # the Tangent of the last solution analysed (its factorised KKT matrix): one at a time
         self.tangent: Tangent | None = None
 
@@ -137,14 +138,25 @@ class RegularisationSensitivity:
         by the banded LU with the periodic corner (:class:`BandedPeriodic`), or SuperLU in node
         order where that one declines."""
         if self._order is None:
-            return spla.splu(self.kkt_matrix(x, p, lam_g, lam_x))
+            K = self.kkt_matrix(x, p, lam_g, lam_x)
+            f = self._level_factor(K)
+            return f if f is not None else spla.splu(K)
         K = self._matrix(x, p, lam_g, lam_x, ordered=True)
-        if self._banded is None:
-            self._banded = BandedPeriodic(K.indices, K.indptr, K.shape[0])
-        f = self._banded.factor(K)
+        f = self._level_factor(K)
+        if f is None:
+            if self._banded is None:
+                self._banded = BandedPeriodic(K.indices, K.indptr, K.shape[0])
+            f = self._banded.factor(K)
         if f is None:
             f = spla.splu(K, permc_spec="NATURAL")
         return PermutedFactor(f, self._order)
+
+    def _level_factor(self, K):
+        """The level-set LDL^T of ``K`` (None where it is not available or declines)."""
+        key = (K.shape[0], K.nnz)
+        if self._level is None or self._level[0] != key:
+            self._level = (key, LevelFactorizer(K.indices, K.indptr, K.shape[0]))
+        return self._level[1].factor(K)
 
     def gradient(self, x, p, lam_g, lam_x, correction: bool = True):
         """``(lam_p, dR*/dp)`` at a solution, from one evaluation of the parameter derivatives.

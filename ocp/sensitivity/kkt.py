@@ -3,11 +3,14 @@
 ``[[H + Sigma_x, J'], [J, -Sigma_g^-1]]`` as sIPOPT uses it: the Lagrangian Hessian with the
 bounds' barrier terms on its diagonal, the constraint Jacobian, and the inequality rows'
 slack terms.  :class:`KKTPattern` gathers the values into CSC order (its pattern worked out
-once); :class:`BandedPeriodic` factorises the node-ordered matrix as a band plus the periodic
-lap's wrap-around, :class:`PermutedFactor` solves through a factorisation of a reordered
-matrix.
+once); :class:`LevelFactorizer` factorises it by the level-set LDL^T of
+``ocp/solver/levelkkt.c`` (the one Ipopt uses), :class:`BandedPeriodic` as a band plus the
+periodic lap's wrap-around in node order (where that library cannot be built),
+:class:`PermutedFactor` solves through a factorisation of a reordered matrix.
 """
 from __future__ import annotations
+
+import ctypes
 
 import casadi as ca
 import numpy as np
@@ -142,3 +145,112 @@ class PermutedFactor:
         y = np.empty_like(b)
         y[self._order] = self._lu.solve(b[self._order])
         return y
+
+
+class LevelFactorizer:
+    """The level-set LDL^T of ``ocp/solver/levelkkt.c`` (:mod:`winglap.ocp.solver.levelkkt`) on
+    KKT matrices of one pattern, through its MA27-style entry points: the analysis once, then a
+    factorisation per matrix. :meth:`factor` returns None where the library is not available,
+    the matrix is singular, or the first solve's residual is not small (the caller then uses
+    another factorisation)."""
+
+    PIVTOL = 0.01  # the threshold of the pivot test (MA27's default is 0.1; Ipopt's 1e-8)
+
+    def __init__(self, indices: np.ndarray, indptr: np.ndarray, n: int):
+        from winglap.ocp.solver.levelkkt import library_path
+
+        path = library_path()
+        self.lib = None if path is None else ctypes.CDLL(str(path))
+        self.n = n
+        cols = np.repeat(np.arange(n), np.diff(indptr))
+        rows = np.asarray(indices, np.int64)
+        self.lower = rows >= cols  # the CSC entries the factorisation reads
+        self.irn = np.ascontiguousarray(rows[self.lower] + 1, np.int32)
+        self.icn = np.ascontiguousarray(cols[self.lower] + 1, np.int32)
+        self.nz = int(self.irn.size)
+        self.ikeep = np.zeros(3 * n, np.int32)
+        self.icntl, self.cntl = np.zeros(30, np.int32), np.zeros(5)
+        self.la = self.liw = 0
+        self._check_b = np.random.default_rng(0).standard_normal(n)
+        if self.lib is not None and not self._analyse():
+            self.lib = None
+
+    @staticmethod
+    def _p(a, kind=ctypes.c_int):
+        return a.ctypes.data_as(ctypes.POINTER(kind))
+
+    def _analyse(self) -> bool:
+        lib, i, d = self.lib, self._p, lambda a: self._p(a, ctypes.c_double)
+        lib.ma27id_(i(self.icntl), d(self.cntl))
+        self.cntl[0] = self.PIVTOL
+        N, NZ = ctypes.c_int(self.n), ctypes.c_int(self.nz)
+        iw = np.zeros(1, np.int32)
+        liw, nsteps, iflag, ops = ctypes.c_int(1), ctypes.c_int(0), ctypes.c_int(0), ctypes.c_double(0.0)
+        info = np.zeros(20, np.int32)
+        iw1 = np.zeros(2 * self.n, np.int32)
+        lib.ma27ad_(ctypes.byref(N), ctypes.byref(NZ), i(self.irn), i(self.icn), i(iw), ctypes.byref(liw),
+                    i(self.ikeep), i(iw1), ctypes.byref(nsteps), ctypes.byref(iflag), i(self.icntl),
+                    d(self.cntl), i(info), ctypes.byref(ops))
+        if info[0] != 0:
+            return False
+        self.la, self.liw = max(self.nz, int(1.5 * info[4])), int(1.5 * info[5])
+        return True
+
+    def factor(self, K: sps.csc_matrix, rtol: float = 1e-10):
+        if self.lib is None:
+            return None
+        lib, i, d = self.lib, self._p, lambda a: self._p(a, ctypes.c_double)
+        vals = np.ascontiguousarray(K.data[self.lower], float)
+        N, NZ = ctypes.c_int(self.n), ctypes.c_int(self.nz)
+        nsteps, maxfrt = ctypes.c_int(1), ctypes.c_int(0)
+        info = np.zeros(20, np.int32)
+        iw1 = np.zeros(2 * self.n, np.int32)
+        for _ in range(8):
+            A = np.empty(self.la)
+            A[:self.nz] = vals
+            iw = np.empty(self.liw, np.int32)
+            LA, LIW = ctypes.c_int(self.la), ctypes.c_int(self.liw)
+            lib.ma27bd_(ctypes.byref(N), ctypes.byref(NZ), i(self.irn), i(self.icn), d(A), ctypes.byref(LA),
+                        i(iw), ctypes.byref(LIW), i(self.ikeep), ctypes.byref(nsteps), ctypes.byref(maxfrt),
+                        i(iw1), i(self.icntl), d(self.cntl), i(info))
+            if info[0] == -4:
+                self.la = 2 * int(info[1])
+            elif info[0] == -3:
+                self.liw = 2 * int(info[1])
+            else:
+                break
+        if info[0] != 0:
+            return None
+        f = LevelFactor(self, A, iw, maxfrt.value)
+        b = self._check_b
+        y = f.solve(b)
+        if not np.all(np.isfinite(y)) or np.abs(K @ y - b).max() > rtol * np.abs(b).max() * max(1.0, np.abs(y).max()):
+            return None
+        return f
+
+
+class LevelFactor:
+    """A factorisation by :class:`LevelFactorizer`: ``solve`` one right-hand side or several (columns)."""
+
+    def __init__(self, owner: LevelFactorizer, A: np.ndarray, iw: np.ndarray, maxfrt: int):
+        self._o, self._A, self._iw, self._maxfrt = owner, A, iw, maxfrt
+
+    def _solve1(self, b: np.ndarray) -> np.ndarray:
+        o, p = self._o, self._o._p
+        x = np.array(b, float, copy=True)
+        N, LA, LIW = ctypes.c_int(o.n), ctypes.c_int(self._A.size), ctypes.c_int(self._iw.size)
+        maxfrt, nsteps = ctypes.c_int(self._maxfrt), ctypes.c_int(1)
+        work = np.empty(self._maxfrt + 1)
+        iw1, info = np.zeros(1, np.int32), np.zeros(20, np.int32)
+        o.lib.ma27cd_(ctypes.byref(N), p(self._A, ctypes.c_double), ctypes.byref(LA), p(self._iw),
+                      ctypes.byref(LIW), p(work, ctypes.c_double), ctypes.byref(maxfrt), p(x, ctypes.c_double),
+                      p(iw1), ctypes.byref(nsteps), p(o.icntl), p(info))
+        if info[0] != 0:
+            raise np.linalg.LinAlgError(f"level-set KKT solve: flag {int(info[0])}")
+        return x
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        b = np.asarray(b, float)
+        if b.ndim == 1:
+            return self._solve1(b)
+        return np.column_stack([self._solve1(b[:, j]) for j in range(b.shape[1])])
