@@ -4,7 +4,8 @@ and the structure-exploiting fatrop. Prints medians and ratios to Ipopt + MUMPS 
 Every candidate starts from the same quasi-steady guess (friction margin 0.9) in one process,
 without racing or restarts. Per candidate and track: wall time of the solver call, iterations,
 lap time, the time spent in the NLP's function evaluations (CasADi's ``t_wall_nlp_*``) and the
-rest (the solver itself: the KKT factorisations and solves, the line search), per iteration.
+rest (the solver itself: the KKT factorisations and solves, the line search), per iteration,
+and of that the wall time Ipopt's timing statistics give its KKT systems (``PDSystemSolverTotal``).
 The Ipopt candidates evaluate the hand-built derivatives of :class:`LapOCP`; fatrop evaluates
 CasADi's derivatives of the SX-expanded stage-wise NLP (:mod:`winglap.ocp.solver.stagewise`), so
 compare its solver time, not its evaluation time. Results: docs/solver_candidates.md.
@@ -16,8 +17,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -128,6 +131,9 @@ def run_ipopt(track, ds: float, options: dict, max_iter: int, compiled: bool = F
     """One cold Ipopt solve of the lap NLP with ``options`` over today's (``compiled``: the NLP
     compiled to C, its build or cache lookup excluded)."""
     options = dict(options)
+    log = Path(tempfile.mkdtemp(prefix="winglap-bench-")) / "ipopt.log"
+    # Ipopt's own timing of its primal-dual (KKT) systems, from its log file
+    options.update(print_timing_statistics="yes", output_file=str(log), file_print_level=3)
     settings = IpoptSettings(race=False, restart_after=0, max_iter=max_iter,
                              linear_solver=options.pop("linear_solver", "mumps"), extra=options)
     old = os.environ.get("WINGLAP_NODE_CODE")
@@ -150,7 +156,20 @@ def run_ipopt(track, ds: float, options: dict, max_iter: int, compiled: bool = F
         sol = ocp.solver(**args)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     stats = dict(ocp.solver.stats())
-    return record(wall, cpu, stats, lap_time(ocp, np.array(sol["x"]).ravel(), theta))
+    out = record(wall, cpu, stats, lap_time(ocp, np.array(sol["x"]).ravel(), theta))
+    out["kkt"] = kkt_wall(log)
+    out["kkt_per_it"] = out["kkt"] / max(out["iter"], 1)
+    return out
+
+
+def kkt_wall(log: Path) -> float:
+    """The wall time [s] Ipopt's timing statistics give its primal-dual system solver
+    (``PDSystemSolverTotal``: the KKT factorisations and solves), NaN if absent."""
+    try:
+        m = re.search(r"PDSystemSolverTotal\.*:.*wall:\s*([0-9.]+)", log.read_text())
+    except OSError:
+        return float("nan")
+    return float(m.group(1)) if m else float("nan")
 
 
 def run_stagewise(track, ds: float, which: str, max_iter: int) -> dict:
@@ -181,8 +200,9 @@ def run(track, ds: float, name: str, max_iter: int) -> dict:
 
 
 def median_of(runs: list[dict]) -> dict:
-    m = {k: statistics.median(r[k] for r in runs) for k in ("wall", "iter", "eval", "solver", "per_it",
-                                                         "solver_cpu", "cpu_per_it")}
+    keys = ["wall", "iter", "eval", "solver", "per_it", "solver_cpu", "cpu_per_it"]
+    keys += [k for k in ("kkt", "kkt_per_it") if k in runs[0]]
+    m = {k: statistics.median(r[k] for r in runs) for k in keys}
     m.update(lap=runs[-1]["lap"], status=runs[-1]["status"], n=len(runs))
     return m
 
@@ -192,7 +212,7 @@ def print_table(track_name: str, ds: float, rows: dict) -> None:
     print(f"\n{track_name} ds {ds:g} (medians of {next(iter(rows.values()))['n']} run(s))")
     print(f"{'candidate':16s} {'wall s':>8s} {'x mumps':>7s} {'iter':>5s} {'eval s':>7s} "
           f"{'solver s':>8s} {'ms/it':>7s} {'x mumps':>7s} {'cpu ms/it':>9s} {'x mumps':>7s} {'lap s':>12s} "
-          f"{'dT vs mumps':>11s}  status")
+          f"{'dT vs mumps':>11s} {'KKT ms/it':>9s}  status")
     for name, m in rows.items():
         if "error" in m:
             print(f"{name:16s} error: {m['error']}")
@@ -202,7 +222,8 @@ def print_table(track_name: str, ds: float, rows: dict) -> None:
         rc = m["cpu_per_it"] / base["cpu_per_it"] if base else float("nan")
         dT = m["lap"] - base["lap"] if base else float("nan")
         print(f"{name:16s} {m['wall']:8.2f} {rw:7.2f} {m['iter']:5.0f} {m['eval']:7.2f} {m['solver']:8.2f} "
-              f"{1e3 * m['per_it']:7.1f} {rp:7.2f} {1e3 * m['cpu_per_it']:9.1f} {rc:7.2f} {m['lap']:12.6f} {dT:11.2e}  {m['status']}")
+              f"{1e3 * m['per_it']:7.1f} {rp:7.2f} {1e3 * m['cpu_per_it']:9.1f} {rc:7.2f} {m['lap']:12.6f} {dT:11.2e} "
+              f"{1e3 * m.get('kkt_per_it', float('nan')):9.1f}  {m['status']}")
     sys.stdout.flush()
 
 

@@ -154,7 +154,10 @@ class LevelFactorizer:
     the matrix is singular, or the first solve's residual is not small (the caller then uses
     another factorisation)."""
 
-    PIVTOL = 0.01  # the threshold of the pivot test (MA27's default is 0.1; Ipopt's 1e-8)
+    # the threshold of the pivot test: Ipopt's largest for MA27 (ma27_pivtolmax); 1e-2 delays so
+    # many pivots at a solution's barrier terms that the factorisation takes 5x longer, and the
+    # first solve's residual is checked anyway
+    PIVTOL = 1e-4
 
     def __init__(self, indices: np.ndarray, indptr: np.ndarray, n: int):
         from winglap.ocp.solver.levelkkt import library_path
