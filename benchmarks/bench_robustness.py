@@ -176,7 +176,11 @@ def main(argv=None):
                          "(IpoptSettings.coarse_start; default 0: off)")
     ap.add_argument("--race", choices=("auto", "on", "off"), default="auto",
                     help="race the first two cold guesses in two processes (default: auto, see ocp/race.py)")
+    ap.add_argument("--linear-solver", choices=("levelkkt", "mumps"), default=None,
+                    help="the factorisation of the KKT systems (default: IpoptSettings', levelkkt)")
     a = ap.parse_args(argv)
+    if a.linear_solver is not None:
+        SETTINGS_KW["linear_solver"] = a.linear_solver
     if a.race != "auto":
         SETTINGS_KW["race"] = a.race == "on"
     IPOPT_EXTRA.update(json.loads(a.ipopt))
