@@ -255,3 +255,27 @@ def test_dense_rows_as_in_the_simultaneous_nlp(lib):
     ev = np.linalg.eigvalsh(M)
     assert flag == 0 and neg == int((ev < 0).sum())
     assert np.linalg.norm(M @ x - b) <= 1e-9 * np.linalg.norm(b) * np.linalg.cond(M)
+
+
+def test_a_zero_matrix_is_singular_at_once(lib):
+    """All values zero (the gradient's test of a declined factorisation does this): reported
+    singular in the first block, not after every row has been delayed into one dense block
+    (which took minutes at this size)."""
+    rng = np.random.default_rng(1)
+    M = kkt_chain(rng, 400, 5, 2, True)
+    irn, icn, val = triplets(M)
+    _, _, flag = factor_solve(lib, M.shape[0], irn, icn, np.zeros_like(val), np.ones(M.shape[0]))
+    assert flag == 3
+
+
+def test_a_strict_pivot_threshold_still_solves(lib):
+    """Threshold 0.5 (most pivots fail the test and are delayed): the piled-up delays are
+    eliminated by Bunch-Kaufman, and the solution and inertia stay exact."""
+    rng = np.random.default_rng(11)
+    M = kkt_chain(rng, 120, 5, 2, True)
+    irn, icn, val = triplets(M)
+    b = rng.standard_normal(M.shape[0])
+    x, neg, flag = factor_solve(lib, M.shape[0], irn, icn, val, b, pivtol=0.5)
+    ev = np.linalg.eigvalsh(M)
+    assert flag == 0 and neg == int((ev < 0).sum())
+    assert np.linalg.norm(M @ x - b) <= 1e-9 * np.linalg.norm(b) * np.linalg.cond(M)

@@ -230,7 +230,8 @@ void ma27id_(int *icntl, double *cntl) {
 /*
  * IKEEP layout (3N ints): ikeep[0] = MAGIC, ikeep[1] = N, ikeep[2 + q] for q < N: the q-th
  * vertex in level order (0-based) with FRONT_BIT set for frontier vertices and START_BIT set on
- * the first vertex of each level.
+ * the first vertex of each level (and the border, release and dense bits); ikeep[2 + N]: the
+ * widest block without delayed pivots.
  */
 void ma27ad_(int *N, int *NZ, const int *irn, const int *icn, int *iw, int *liw, int *ikeep,
              int *iw1, int *nsteps, int *iflag, int *icntl, double *cntl, int *info, double *ops) {
@@ -279,7 +280,7 @@ void ma27ad_(int *N, int *NZ, const int *irn, const int *icn, int *iw, int *liw,
         }
     }
     /* components, isolated vertices gathered in chunks */
-    int len = 0, nlev_total = 0;
+    int len = 0, nlev_total = 0, widest_block = 0;
     int isolated_in_chunk = ISOLATED_CHUNK;
     for (int v = 0; v < n; v++) {
         if (level[v] >= 0) continue;
@@ -361,6 +362,7 @@ void ma27ad_(int *N, int *NZ, const int *irn, const int *icn, int *iw, int *liw,
         /* level starts; estimate of the factor's size without delays */
         double doubles = 0.0, ints = 0.0;
         int carried = 0, active = 0; /* frontier carried; border vertices carried */
+        widest_block = 0;
         int q = 0;
         while (q < n) {
             int L = lev_of[order[q] & VAR_MASK];
@@ -374,6 +376,7 @@ void ma27ad_(int *N, int *NZ, const int *irn, const int *icn, int *iw, int *liw,
                 q++;
             }
             int s = carried + active + b;
+            if (s > widest_block) widest_block = s;
             int kept = f + (release[L] ? 0 : active + nb);
             int e = s - kept;
             doubles += (double)e * s + 2.0 * e;
@@ -394,6 +397,7 @@ void ma27ad_(int *N, int *NZ, const int *irn, const int *icn, int *iw, int *liw,
     ikeep[0] = MAGIC;
     ikeep[1] = n;
     memcpy(ikeep + 2, order, (size_t)n * sizeof(int));
+    if (3 * n >= n + 3) ikeep[2 + n] = widest_block;
 done:
     free(cut); free(comp); free(queue); free(members); free(border); free(release);
     free(level);
@@ -489,6 +493,10 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
     for (int i = 0; i < 20; i++) info[i] = 0;
     if (ikeep[0] != MAGIC || ikeep[1] != n) { info[0] = -1; return; }
     const int *order = ikeep + 2;
+    /* delayed pivots that pile up beyond this block width are eliminated by Bunch-Kaufman at
+     * once (a matrix that keeps failing the threshold test would otherwise grow one block to
+     * the size of the matrix) */
+    int force_width = (3 * n >= n + 3) ? 2 * ikeep[2 + n] + 32 : n + 1;
     double u = cntl[0];
     if (!(u > 1e-12)) u = 1e-12;
     if (u > 0.5) u = 0.5;
@@ -625,7 +633,12 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
                 if (state[k] != 0) continue;
                 double akk = fabs(W[(size_t)k * ld + k]);
                 double gk = colmax_except(W, ld, lo, s, k, -1);
-                if (gk == 0.0 && akk == 0.0) continue; /* a zero row: delay (or singular) */
+                if (gk == 0.0 && akk == 0.0) {
+                    /* a candidate's row is complete in its block: zero means a singular matrix */
+                    singular = 1;
+                    progress = 0;
+                    break;
+                }
                 if (akk >= u * gk && akk > 0.0) {
                     double *Lc = Lbase + (size_t)ne * (s + 2);
                     double d = W[(size_t)k * ld + k];
@@ -672,8 +685,8 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
                 progress = 1;
             }
         }
-        if (last) {
-            /* Bunch-Kaufman on what is left */
+        if (!singular && (last || s > force_width)) {
+            /* Bunch-Kaufman on the candidates left */
             for (;;) {
                 int k = -1;
                 for (int p = 0; p < s; p++) if (state[p] == 0) { k = p; break; }
@@ -688,15 +701,9 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
                 }
                 double akk = fabs(W[(size_t)k * ld + k]);
                 if (akk == 0.0 && big == 0.0) {
-                    /* this row is zero: look for any nonzero remaining row */
-                    int found = 0;
-                    for (int p = 0; p < s && !found; p++) {
-                        if (state[p] != 0) continue;
-                        for (int q = 0; q < s; q++)
-                            if (state[q] == 0 && WL(p, q) != 0.0) { found = 1; break; }
-                    }
-                    if (!found) { singular = 1; break; }
-                    /* move on to a nonzero row: mark this one as zero pivot */
+                    /* no coupling to another candidate: a zero row is a singular matrix; one
+                     * coupled to the kept only waits for the next block */
+                    if (colmax_except(W, ld, lo, s, k, -1) == 0.0) { singular = 1; break; }
                     state[k] = 3;
                     continue;
                 }
@@ -738,7 +745,7 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
                 }
             }
             for (int p = 0; p < s; p++) if (state[p] == 3) state[p] = 0;
-            if (!singular) for (int p = 0; p < s; p++) if (state[p] == 0) singular = 1;
+            if (last && !singular) for (int p = 0; p < s; p++) if (state[p] == 0) singular = 1;
         }
         rank += ne;
         hdr[1] = ne;
