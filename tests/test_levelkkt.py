@@ -100,6 +100,17 @@ def triplets(M, extra_diagonal=True):
     return irn.astype(np.int32), icn.astype(np.int32), val.astype(float)
 
 
+def assert_exact(lib, M, rng, pivtol=1e-3):
+    """Factorise and solve ``M`` through the MA27 calls: the inertia equals the eigenvalues'
+    and the residual is at rounding level for the matrix's condition."""
+    irn, icn, val = triplets(M)
+    b = rng.standard_normal(M.shape[0])
+    x, neg, flag = factor_solve(lib, M.shape[0], irn, icn, val, b, pivtol=pivtol)
+    ev = np.linalg.eigvalsh(M)
+    assert flag == 0 and neg == int((ev < 0).sum())
+    assert np.linalg.norm(M @ x - b) <= 1e-9 * np.linalg.norm(b) * np.abs(ev).max() / np.abs(ev).min()
+
+
 @pytest.mark.parametrize("seed", range(12))
 def test_inertia_and_solution_match_dense_linear_algebra(lib, seed):
     rng = np.random.default_rng(seed)
@@ -141,13 +152,7 @@ def test_isolated_rows_and_several_components(lib):
     rng = np.random.default_rng(9)
     A1, A2 = kkt_chain(rng, 25, 4, 2, True), kkt_chain(rng, 12, 3, 1, False)
     D = np.diag(rng.uniform(0.5, 2.0, 40) * rng.choice([-1.0, 1.0], 40))
-    M = sp.block_diag([A1, D, A2]).toarray()
-    irn, icn, val = triplets(M)
-    b = rng.standard_normal(M.shape[0])
-    x, neg, flag = factor_solve(lib, M.shape[0], irn, icn, val, b, pivtol=1e-3)
-    ev = np.linalg.eigvalsh(M)
-    assert flag == 0 and neg == int((ev < 0).sum())
-    assert np.linalg.norm(M @ x - b) <= 1e-9 * np.linalg.norm(b) * np.linalg.cond(M)
+    assert_exact(lib, sp.block_diag([A1, D, A2]).toarray(), rng)
 
 
 def test_the_settings_select_it_and_mumps_stays_selectable(monkeypatch):
@@ -249,12 +254,7 @@ def test_dense_rows_as_in_the_simultaneous_nlp(lib):
     M[n0:, :n0], M[:n0, n0:] = C_, C_.T
     H = rng.standard_normal((nd, nd))
     M[n0:, n0:] = H + H.T
-    irn, icn, val = triplets(M)
-    b = rng.standard_normal(M.shape[0])
-    x, neg, flag = factor_solve(lib, M.shape[0], irn, icn, val, b, pivtol=1e-3)
-    ev = np.linalg.eigvalsh(M)
-    assert flag == 0 and neg == int((ev < 0).sum())
-    assert np.linalg.norm(M @ x - b) <= 1e-9 * np.linalg.norm(b) * np.linalg.cond(M)
+    assert_exact(lib, M, rng)
 
 
 def test_a_zero_matrix_is_singular_at_once(lib):
@@ -272,10 +272,4 @@ def test_a_strict_pivot_threshold_still_solves(lib):
     """Threshold 0.5 (most pivots fail the test and are delayed): the piled-up delays are
     eliminated by Bunch-Kaufman, and the solution and inertia stay exact."""
     rng = np.random.default_rng(11)
-    M = kkt_chain(rng, 120, 5, 2, True)
-    irn, icn, val = triplets(M)
-    b = rng.standard_normal(M.shape[0])
-    x, neg, flag = factor_solve(lib, M.shape[0], irn, icn, val, b, pivtol=0.5)
-    ev = np.linalg.eigvalsh(M)
-    assert flag == 0 and neg == int((ev < 0).sum())
-    assert np.linalg.norm(M @ x - b) <= 1e-9 * np.linalg.norm(b) * np.linalg.cond(M)
+    assert_exact(lib, kkt_chain(rng, 120, 5, 2, True), rng, pivtol=0.5)

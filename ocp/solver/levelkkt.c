@@ -477,6 +477,50 @@ static int neg_count_2x2(double a, double b, double c) {
     return (a + c < 0.0) ? 2 : 0;
 }
 
+/* one block's elimination: its dense matrix, the L columns and D^-1 entries so far (s + 2
+ * doubles per pivot), the pivots' local indices and kinds, each local index's state (0
+ * candidate, 1 kept, 2 eliminated), the first index not eliminated, the negative pivots */
+typedef struct {
+    double *W, *L;
+    int ld, s, lo, ne, negs;
+    int *piv, *kind, *state;
+} block;
+
+static void advance(block *B) {
+    while (B->lo < B->s && B->state[B->lo] == 2) B->lo++;
+}
+
+static void take1(block *B, int k) {
+    double *Lc = B->L + (size_t)B->ne * (B->s + 2);
+    double d = B->W[(size_t)k * B->ld + k];
+    elim1(B->W, B->ld, B->lo, B->s, k, Lc);
+    Lc[B->s] = 1.0 / d;
+    Lc[B->s + 1] = 0.0;
+    if (d < 0.0) B->negs++;
+    B->piv[B->ne] = k;
+    B->kind[B->ne] = 1;
+    B->ne++;
+    B->state[k] = 2;
+    advance(B);
+}
+
+static void take2(block *B, int k, int m) {
+    const double *W = B->W;
+    int ld = B->ld;
+    double a = WL(k, k), b = WL(m, k), c = WL(m, m);
+    double *L1 = B->L + (size_t)B->ne * (B->s + 2), *L2 = L1 + (B->s + 2);
+    double d3[3];
+    elim2(B->W, ld, B->lo, B->s, k, m, L1, L2, d3);
+    L1[B->s] = d3[0]; L1[B->s + 1] = d3[1];
+    L2[B->s] = d3[1]; L2[B->s + 1] = d3[2];
+    B->negs += neg_count_2x2(a, b, c);
+    B->piv[B->ne] = k; B->kind[B->ne] = 2;
+    B->piv[B->ne + 1] = m; B->kind[B->ne + 1] = 3;
+    B->ne += 2;
+    B->state[k] = 2; B->state[m] = 2;
+    advance(B);
+}
+
 /*
  * IW layout: iw[0] = MAGIC, iw[1] = number of levels, iw[2] = maxfrt, then per level:
  * s, e, offset of its L columns in A (two ints: low and high 30 bits), var[s] (global vertex of
@@ -622,17 +666,15 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
         int *var = hdr + 4;
         int *piv = phys;           /* local index of each pivot, in order */
         int *kind = var + s;
-        double *Lbase = Lscr;
-        int ne = 0;
+        block B = {W, Lscr, ld, s, 0, 0, 0, piv, kind, state};
         /* threshold pivoting over the candidates; failures stay for the next level */
-        int progress = 1, lo = 0;
-        while (lo < s && state[lo] != 0) lo++;
+        int progress = 1;
         while (progress) {
             progress = 0;
             for (int k = 0; k < s; k++) {
                 if (state[k] != 0) continue;
                 double akk = fabs(W[(size_t)k * ld + k]);
-                double gk = colmax_except(W, ld, lo, s, k, -1);
+                double gk = colmax_except(W, ld, B.lo, s, k, -1);
                 if (gk == 0.0 && akk == 0.0) {
                     /* a candidate's row is complete in its block: zero means a singular matrix */
                     singular = 1;
@@ -640,17 +682,7 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
                     break;
                 }
                 if (akk >= u * gk && akk > 0.0) {
-                    double *Lc = Lbase + (size_t)ne * (s + 2);
-                    double d = W[(size_t)k * ld + k];
-                    elim1(W, ld, lo, s, k, Lc);
-                    Lc[s] = 1.0 / d;
-                    Lc[s + 1] = 0.0;
-                    if (d < 0.0) negs++;
-                    piv[ne] = k;
-                    kind[ne] = 1;
-                    ne++;
-                    state[k] = 2;
-                    while (lo < s && state[lo] == 2) lo++;
+                    take1(&B, k);
                     progress = 1;
                     continue;
                 }
@@ -666,22 +698,12 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
                 double a = WL(k, k), bb = WL(m, k), c = WL(m, m);
                 double det = a * c - bb * bb;
                 if (det == 0.0) continue;
-                double gk2 = colmax_except(W, ld, lo, s, k, m), gm2 = colmax_except(W, ld, lo, s, m, k);
+                double gk2 = colmax_except(W, ld, B.lo, s, k, m), gm2 = colmax_except(W, ld, B.lo, s, m, k);
                 /* |P^-1| [gk2 gm2]^T <= 1/u, Duff and Reid's test */
                 double t1 = (fabs(c) * gk2 + fabs(bb) * gm2) / fabs(det);
                 double t2 = (fabs(bb) * gk2 + fabs(a) * gm2) / fabs(det);
                 if (u * t1 > 1.0 || u * t2 > 1.0) continue;
-                double *L1 = Lbase + (size_t)ne * (s + 2), *L2 = L1 + (s + 2);
-                double d3[3];
-                elim2(W, ld, lo, s, k, m, L1, L2, d3);
-                L1[s] = d3[0]; L1[s + 1] = d3[1];
-                L2[s] = d3[1]; L2[s + 1] = d3[2];
-                negs += neg_count_2x2(a, bb, c);
-                piv[ne] = k; kind[ne] = 2;
-                piv[ne + 1] = m; kind[ne + 1] = 3;
-                ne += 2;
-                state[k] = 2; state[m] = 2;
-                while (lo < s && state[lo] == 2) lo++;
+                take2(&B, k, m);
                 progress = 1;
             }
         }
@@ -703,7 +725,7 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
                 if (akk == 0.0 && big == 0.0) {
                     /* no coupling to another candidate: a zero row is a singular matrix; one
                      * coupled to the kept only waits for the next block */
-                    if (colmax_except(W, ld, lo, s, k, -1) == 0.0) { singular = 1; break; }
+                    if (colmax_except(W, ld, B.lo, s, k, -1) == 0.0) { singular = 1; break; }
                     state[k] = 3;
                     continue;
                 }
@@ -721,32 +743,14 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
                     else if (fabs(W[(size_t)r * ld + r]) >= BK_ALPHA * gr) k1 = r;
                     else { use2 = 1; m = r; }
                 }
-                if (!use2) {
-                    double d = W[(size_t)k1 * ld + k1];
-                    double *Lc = Lbase + (size_t)ne * (s + 2);
-                    elim1(W, ld, lo, s, k1, Lc);
-                    Lc[s] = 1.0 / d; Lc[s + 1] = 0.0;
-                    if (d < 0.0) negs++;
-                    piv[ne] = k1; kind[ne] = 1; ne++;
-                    state[k1] = 2;
-                    while (lo < s && state[lo] == 2) lo++;
-                } else {
-                    double a = WL(k, k), bb = WL(m, k), c = WL(m, m);
-                    double *L1 = Lbase + (size_t)ne * (s + 2), *L2 = L1 + (s + 2);
-                    double d3[3];
-                    elim2(W, ld, lo, s, k, m, L1, L2, d3);
-                    L1[s] = d3[0]; L1[s + 1] = d3[1];
-                    L2[s] = d3[1]; L2[s + 1] = d3[2];
-                    negs += neg_count_2x2(a, bb, c);
-                    piv[ne] = k; kind[ne] = 2; piv[ne + 1] = m; kind[ne + 1] = 3;
-                    ne += 2;
-                    state[k] = 2; state[m] = 2;
-                    while (lo < s && state[lo] == 2) lo++;
-                }
+                if (!use2) take1(&B, k1);
+                else take2(&B, k, m);
             }
             for (int p = 0; p < s; p++) if (state[p] == 3) state[p] = 0;
             if (last && !singular) for (int p = 0; p < s; p++) if (state[p] == 0) singular = 1;
         }
+        int ne = B.ne;
+        negs += B.negs;
         rank += ne;
         hdr[1] = ne;
         /* store in pivot order, then the kept in local order: L lower trapezoidal, packed by
