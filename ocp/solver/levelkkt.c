@@ -27,9 +27,11 @@
  * every block to the last.
  *
  * Storage: everything the solves need lives in the arrays A and IW that Ipopt owns; the level
- * structure lives in IKEEP. The library keeps no state between calls.
+ * structure lives in IKEEP. The only state kept between calls is a cache of the last few
+ * analyses, keyed by the whole pattern (Ipopt analyses the same pattern at every solve).
  */
 #include <math.h>
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -233,9 +235,8 @@ void ma27id_(int *icntl, double *cntl) {
  * the first vertex of each level (and the border, release and dense bits); ikeep[2 + N]: the
  * widest block without delayed pivots.
  */
-void ma27ad_(int *N, int *NZ, const int *irn, const int *icn, int *iw, int *liw, int *ikeep,
-             int *iw1, int *nsteps, int *iflag, int *icntl, double *cntl, int *info, double *ops) {
-    (void)iw; (void)liw; (void)iw1; (void)iflag; (void)icntl; (void)cntl;
+static void analyse(int *N, int *NZ, const int *irn, const int *icn, int *ikeep, int *nsteps,
+                    int *info, double *ops) {
     int n = *N, nz = *NZ;
     for (int i = 0; i < 20; i++) info[i] = 0;
     *nsteps = 1;
@@ -405,6 +406,54 @@ done:
     free(lev_of);
     free(g.ptr);
     free(g.adj);
+}
+
+/* the analyses of the last ANALYSES patterns: the pattern itself, and what ma27ad returns */
+#define ANALYSES 4
+static struct {
+    int n, nz, info4, info5, used;
+    int *irn, *icn, *ikeep;
+    double ops;
+} cache[ANALYSES];
+static int cache_next = 0;
+static pthread_mutex_t cache_lock = PTHREAD_MUTEX_INITIALIZER; /* solves in several threads */
+
+void ma27ad_(int *N, int *NZ, const int *irn, const int *icn, int *iw, int *liw, int *ikeep,
+             int *iw1, int *nsteps, int *iflag, int *icntl, double *cntl, int *info, double *ops) {
+    (void)iw; (void)liw; (void)iw1; (void)iflag; (void)icntl; (void)cntl;
+    int n = *N, nz = *NZ;
+    size_t kept = (size_t)(3 * n >= n + 3 ? n + 3 : n + 2);
+    pthread_mutex_lock(&cache_lock);
+    for (int c = 0; c < ANALYSES; c++) {
+        if (!cache[c].used || cache[c].n != n || cache[c].nz != nz) continue;
+        if (memcmp(cache[c].irn, irn, (size_t)nz * sizeof(int)) || memcmp(cache[c].icn, icn, (size_t)nz * sizeof(int)))
+            continue;
+        for (int i = 0; i < 20; i++) info[i] = 0;
+        info[4] = cache[c].info4;
+        info[5] = cache[c].info5;
+        *nsteps = 1;
+        *ops = cache[c].ops;
+        memcpy(ikeep, cache[c].ikeep, kept * sizeof(int));
+        pthread_mutex_unlock(&cache_lock);
+        return;
+    }
+    pthread_mutex_unlock(&cache_lock);
+    analyse(N, NZ, irn, icn, ikeep, nsteps, info, ops);
+    if (info[0] != 0 || n < 1 || nz < 1) return;
+    int *a = malloc((size_t)nz * sizeof(int)), *b = malloc((size_t)nz * sizeof(int));
+    int *k = malloc(kept * sizeof(int));
+    if (!a || !b || !k) { free(a); free(b); free(k); return; }
+    pthread_mutex_lock(&cache_lock);
+    int c = cache_next;
+    free(cache[c].irn); free(cache[c].icn); free(cache[c].ikeep);
+    memcpy(a, irn, (size_t)nz * sizeof(int));
+    memcpy(b, icn, (size_t)nz * sizeof(int));
+    memcpy(k, ikeep, kept * sizeof(int));
+    cache[c].irn = a; cache[c].icn = b; cache[c].ikeep = k;
+    cache[c].n = n; cache[c].nz = nz; cache[c].info4 = info[4]; cache[c].info5 = info[5];
+    cache[c].ops = *ops; cache[c].used = 1;
+    cache_next = (c + 1) % ANALYSES;
+    pthread_mutex_unlock(&cache_lock);
 }
 
 /* ------------------------------------------------------------------------------------------ */
