@@ -12,9 +12,9 @@ Ipopt reaches it through the calling convention of its MA27 interface: the Ipopt
 loads "HSL" routines at run time from the library its option ``hsllib`` names, so the options
 ``linear_solver=ma27, hsllib=<this library>`` make Ipopt use it. No HSL code is involved.
 
-* **Build.** ``$CC -O3 -shared -fPIC`` (about 0.3 s), once: the library's name carries the
-  SHA-256 of the C source, in ``$WINGLAP_CACHE_DIR/levelkkt`` (default
-  ``~/.cache/winglap/levelkkt``), written to a temporary file renamed into place.
+* **Build.** ``$CC -O3 -pthread -shared -fPIC`` (about a second), once: the library's name
+  carries the SHA-256 of the flags and the C source, in ``$WINGLAP_CACHE_DIR/levelkkt``
+  (default ``~/.cache/winglap/levelkkt``), written to a temporary file renamed into place.
 * **Choice.** :class:`~winglap.ocp.solver.settings.IpoptSettings` ``linear_solver``:
   ``"levelkkt"`` (the default, from ``$WINGLAP_LINEAR_SOLVER`` when that is set) or ``"mumps"``
   (Ipopt's own); any other name goes to Ipopt as it is.
@@ -36,7 +36,7 @@ __all__ = ["LINEAR_SOLVERS", "default_linear_solver", "ipopt_linear_options", "l
 #: the linear solvers winglap names: its own level-set LDL^T and Ipopt's MUMPS
 LINEAR_SOLVERS = ("levelkkt", "mumps")
 SOURCE = Path(__file__).with_name("levelkkt.c")
-FLAGS = ("-O3",)
+FLAGS = ("-O3", "-pthread")
 _state: dict = {}
 
 
