@@ -273,3 +273,39 @@ def test_a_strict_pivot_threshold_still_solves(lib):
     eliminated by Bunch-Kaufman, and the solution and inertia stay exact."""
     rng = np.random.default_rng(11)
     assert_exact(lib, kkt_chain(rng, 120, 5, 2, True), rng, pivtol=0.5)
+
+
+def test_repeated_factorisations_reuse_the_kept_buckets(lib):
+    """Ipopt factorises new values of one pattern into the same workspace: the buckets kept in
+    IW from the first factorisation must give the second matrix's solution, not the first's."""
+    rng = np.random.default_rng(6)
+    M1 = kkt_chain(rng, 50, 4, 2, True)
+    M2 = M1.copy()
+    M2[np.nonzero(M1)] = rng.standard_normal(np.count_nonzero(M1))
+    M2 = (M2 + M2.T) / 2
+    n = M1.shape[0]
+    irn, icn, v1 = triplets(M1)
+    _, _, v2 = triplets(M2)
+    assert len(v1) == len(v2)
+    icntl, cntl = np.zeros(30, np.int32), np.zeros(5)
+    lib.ma27id_(_ip(icntl), _dp(cntl))
+    cntl[0] = 1e-3
+    N, NZ = C.c_int(n), C.c_int(len(irn))
+    ikeep, iw1, info = np.zeros(3 * n, np.int32), np.zeros(2 * n, np.int32), np.zeros(20, np.int32)
+    nsteps, iflag, ops, liw0 = C.c_int(0), C.c_int(0), C.c_double(0), C.c_int(1)
+    lib.ma27ad_(C.byref(N), C.byref(NZ), _ip(irn), _ip(icn), _ip(np.zeros(1, np.int32)), C.byref(liw0),
+                _ip(ikeep), _ip(iw1), C.byref(nsteps), C.byref(iflag), _ip(icntl), _dp(cntl), _ip(info),
+                C.byref(ops))
+    la, liw = 5 * int(info[4]), 5 * int(info[5])
+    A, iw = np.zeros(la), np.zeros(liw, np.int32)  # one workspace for both, as in Ipopt
+    LA, LIW, maxfrt = C.c_int(la), C.c_int(liw), C.c_int(0)
+    for M, v in ((M1, v1), (M2, v2), (M1, v1)):
+        A[:len(v)] = v
+        lib.ma27bd_(C.byref(N), C.byref(NZ), _ip(irn), _ip(icn), _dp(A), C.byref(LA), _ip(iw), C.byref(LIW),
+                    _ip(ikeep), C.byref(nsteps), C.byref(maxfrt), _ip(iw1), _ip(icntl), _dp(cntl), _ip(info))
+        assert info[0] == 0 and info[14] == int((np.linalg.eigvalsh(M) < 0).sum())
+        b = rng.standard_normal(n)
+        x = b.copy()
+        lib.ma27cd_(C.byref(N), _dp(A), C.byref(LA), _ip(iw), C.byref(LIW), _dp(np.zeros(maxfrt.value + 1)),
+                    C.byref(maxfrt), _dp(x), _ip(iw1), C.byref(nsteps), _ip(icntl), _ip(info))
+        assert np.linalg.norm(M @ x - b) <= 1e-9 * np.linalg.norm(b) * np.linalg.cond(M)

@@ -43,6 +43,11 @@
 #define DENSE_BIT (1 << 26)
 #define VAR_MASK (DENSE_BIT - 1)
 #define CUT_MARK (1 << 28)
+#define BUCKET_TAG 0x424b5453 /* "BKTS" */
+
+/* the analyses cache's lock and the numbers that tell one analysis from another */
+static pthread_mutex_t cache_lock = PTHREAD_MUTEX_INITIALIZER; /* solves in several threads */
+static int analysis_ids = 0;
 #define ISOLATED_CHUNK 16
 #define BK_ALPHA 0.6403882032022076 /* (1 + sqrt(17)) / 8 */
 
@@ -233,7 +238,8 @@ void ma27id_(int *icntl, double *cntl) {
  * IKEEP layout (3N ints): ikeep[0] = MAGIC, ikeep[1] = N, ikeep[2 + q] for q < N: the q-th
  * vertex in level order (0-based) with FRONT_BIT set for frontier vertices and START_BIT set on
  * the first vertex of each level (and the border, release and dense bits); ikeep[2 + N]: the
- * widest block without delayed pivots.
+ * widest block without delayed pivots; ikeep[3 + N]: the number of this analysis (one per
+ * pattern in a process), which tags the buckets kept in IW.
  */
 static void analyse(int *N, int *NZ, const int *irn, const int *icn, int *ikeep, int *nsteps,
                     int *info, double *ops) {
@@ -392,13 +398,18 @@ static void analyse(int *N, int *NZ, const int *irn, const int *icn, int *ikeep,
         double la = 1.25 * doubles + 64.0, li = 1.25 * ints + 64.0;
         if (la > 2.0e9 || li > 2.0e9) { info[0] = -4; info[1] = 0; goto done; }
         info[4] = (int)la;
-        info[5] = (int)li;
+        info[5] = (int)(li + 8.0 + (double)nlev_total + 1.0 + 3.0 * nz);
     }
     if (3 * n < n + 2) { info[0] = -1; goto done; }
     ikeep[0] = MAGIC;
     ikeep[1] = n;
     memcpy(ikeep + 2, order, (size_t)n * sizeof(int));
     if (3 * n >= n + 3) ikeep[2 + n] = widest_block;
+    if (3 * n >= n + 4) {
+        pthread_mutex_lock(&cache_lock);
+        ikeep[3 + n] = ++analysis_ids;
+        pthread_mutex_unlock(&cache_lock);
+    }
 done:
     free(cut); free(comp); free(queue); free(members); free(border); free(release);
     free(level);
@@ -416,13 +427,12 @@ static struct {
     double ops;
 } cache[ANALYSES];
 static int cache_next = 0;
-static pthread_mutex_t cache_lock = PTHREAD_MUTEX_INITIALIZER; /* solves in several threads */
 
 void ma27ad_(int *N, int *NZ, const int *irn, const int *icn, int *iw, int *liw, int *ikeep,
              int *iw1, int *nsteps, int *iflag, int *icntl, double *cntl, int *info, double *ops) {
     (void)iw; (void)liw; (void)iw1; (void)iflag; (void)icntl; (void)cntl;
     int n = *N, nz = *NZ;
-    size_t kept = (size_t)(3 * n >= n + 3 ? n + 3 : n + 2);
+    size_t kept = (size_t)(3 * n < n + 4 ? 3 * n : n + 4);
     pthread_mutex_lock(&cache_lock);
     for (int c = 0; c < ANALYSES; c++) {
         if (!cache[c].used || cache[c].n != n || cache[c].nz != nz) continue;
@@ -571,11 +581,15 @@ static void take2(block *B, int k, int m) {
 }
 
 /*
- * IW layout: iw[0] = MAGIC, iw[1] = number of levels, iw[2] = maxfrt, then per level:
- * s, e, offset of its L columns in A (two ints: low and high 30 bits), var[s] (global vertex of
- * each local index), piv[e] (local index of each pivot in order), kind[e] (1: 1x1, 2: first of
- * a 2x2, 3: second of a 2x2). In A: for each pivot its column of L (length s), then its two
- * entries of D^-1 (1x1: 1/d, 0; 2x2: first (a, b), second (b, c) of the inverse).
+ * IW layout: iw[0] = MAGIC (a factorisation is stored), iw[1] = number of levels, iw[2] =
+ * maxfrt, iw[3] = where the levels' headers start; iw[4..7] the tag of the kept buckets
+ * (BUCKET_TAG, NZ, N, the analysis's number), then the buckets' starts (levels + 1), each
+ * entry's bucket position (NZ) and the (row, column) of each position (2 NZ). Per level: s,
+ * ne (the pivots), the offset of its factor in A (low and high 30 bits), var[s] (the global
+ * vertex of each local index, pivots first, then the kept), kind[ne] (1: 1x1, 2 and 3: the first
+ * and second of a 2x2). In A per level: the columns of L below the diagonal (column t from row
+ * t + 1, packed), then two entries of D^-1 per pivot (1x1: 1/d, 0; 2x2: (a, b) and (b, c) of
+ * the inverse).
  */
 void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA, int *iw,
              int *LIW, int *ikeep, int *nsteps, int *maxfrt, int *iw1, int *icntl, double *cntl,
@@ -585,6 +599,7 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
     long long la = *LA, liw = *LIW;
     for (int i = 0; i < 20; i++) info[i] = 0;
     if (ikeep[0] != MAGIC || ikeep[1] != n) { info[0] = -1; return; }
+    if (liw > 8) iw[0] = 0; /* no factorisation until this one is complete */
     const int *order = ikeep + 2;
     /* delayed pivots that pile up beyond this block width are eliminated by Bunch-Kaufman at
      * once (a matrix that keeps failing the threshold test would otherwise grow one block to
@@ -605,33 +620,41 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
         isborder[order[q] & VAR_MASK] = (order[q] & DENSE_BIT) ? 2 : (order[q] & BORDER_BIT) ? 1 : 0;
     }
     start[nlev] = n;
-    /* the values, bucketed by the level whose block receives them */
-    /* (value, row, column) in bucket order, so that each level reads its entries in sequence */
+    /* the values, bucketed by the level whose block receives them: (value, row, column) in
+     * bucket order, so that each level reads its entries in sequence. Where IW has room, every
+     * entry's bucket stays there for the next factorisation of the pattern (tagged with its
+     * analysis's number, iw[4..7]); else it is worked out here each time */
+    long long region = 8 + (long long)nlev + 1 + 3LL * nz;
+    int keep = (3 * n >= n + 4) && region + 64 < liw;
     double *val = malloc(((size_t)nz + 1) * sizeof(double));
-    int *bucket = malloc(((size_t)nz + 1) * 2 * sizeof(int));
-    int *bptr = calloc((size_t)nlev + 2, sizeof(int));
     int *pos = malloc((size_t)n * sizeof(int));
-    for (int t = 0; t < nz; t++) {
-        int i = irn[t] - 1, j = icn[t] - 1;
-        if (i < 0 || j < 0 || i >= n || j >= n) continue;
-        int L = lev[i] > lev[j] ? lev[i] : lev[j];
-        bptr[L + 1]++;
-    }
-    for (int L = 0; L < nlev; L++) bptr[L + 1] += bptr[L];
-    {
-        int *fill = malloc(((size_t)nlev + 1) * sizeof(int));
-        memcpy(fill, bptr, ((size_t)nlev + 1) * sizeof(int));
+    int *own = keep ? NULL : malloc(((size_t)nlev + 2 + 3 * (size_t)nz) * sizeof(int));
+    int *bptr = keep ? iw + 8 : own;
+    int *dest = bptr + nlev + 1, *bucket = dest + nz;
+    if (!(keep && iw[4] == BUCKET_TAG && iw[5] == nz && iw[6] == n && iw[7] == ikeep[3 + n])) {
+        memset(bptr, 0, ((size_t)nlev + 1) * sizeof(int));
         for (int t = 0; t < nz; t++) {
             int i = irn[t] - 1, j = icn[t] - 1;
             if (i < 0 || j < 0 || i >= n || j >= n) continue;
             int L = lev[i] > lev[j] ? lev[i] : lev[j];
+            bptr[L + 1]++;
+        }
+        for (int L = 0; L < nlev; L++) bptr[L + 1] += bptr[L];
+        int *fill = malloc(((size_t)nlev + 1) * sizeof(int));
+        memcpy(fill, bptr, ((size_t)nlev + 1) * sizeof(int));
+        for (int t = 0; t < nz; t++) {
+            int i = irn[t] - 1, j = icn[t] - 1;
+            if (i < 0 || j < 0 || i >= n || j >= n) { dest[t] = -1; continue; }
+            int L = lev[i] > lev[j] ? lev[i] : lev[j];
             int d = fill[L]++;
-            val[d] = A[t];
+            dest[t] = d;
             bucket[2 * d] = i;
             bucket[2 * d + 1] = j;
         }
         free(fill);
+        if (keep) { iw[4] = BUCKET_TAG; iw[5] = nz; iw[6] = n; iw[7] = ikeep[3 + n]; }
     }
+    for (int t = 0; t < nz; t++) if (dest[t] >= 0) val[dest[t]] = A[t];
 
     int cap = 64;
     double *W = malloc((size_t)cap * cap * sizeof(double));
@@ -642,7 +665,7 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
     int *state = malloc(((size_t)n + 1) * sizeof(int)); /* per local index: 0 candidate, 1 kept, 2 done */
     double *S = NULL; /* Schur complement of the kept (ncarried x ncarried) */
     int scap = 0;
-    long long aoff = 0, ioff = 3;
+    long long aoff = 0, ioff = keep ? region : 8, ioff0 = ioff;
     int negs = 0, rank = 0, singular = 0, mf = 1;
     int status = 0;
     for (int L = 0; L < nlev; L++) {
@@ -848,6 +871,7 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
         iw[0] = MAGIC;
         iw[1] = nlev;
         iw[2] = mf;
+        iw[3] = (int)ioff0;
         *maxfrt = mf;
         info[14] = negs;
         if (singular) { info[0] = 3; info[1] = rank; }
@@ -857,7 +881,7 @@ void ma27bd_(int *N, int *NZ, const int *irn, const int *icn, double *A, int *LA
         info[0] = status;
         iw[0] = 0;
     }
-    free(lev); free(start); free(val); free(bucket); free(bptr); free(pos);
+    free(lev); free(start); free(val); free(own); free(pos);
     free(W); free(carried); free(locvar); free(state); free(S);
     free(Lscr); free(newpos); free(phys); free(isborder);
 }
@@ -873,7 +897,7 @@ void ma27cd_(int *N, double *A, int *LA, int *iw, int *LIW, double *Wk, int *max
     int nlev = iw[1], mf = iw[2];
     double *x = malloc(((size_t)mf + 1) * sizeof(double));
     int **hdrs = malloc(((size_t)nlev + 1) * sizeof(int *));
-    long long ioff = 3;
+    long long ioff = iw[3];
     for (int L = 0; L < nlev; L++) {
         int *hdr = iw + ioff;
         hdrs[L] = hdr;
