@@ -11,13 +11,16 @@
  *     (George and Liu, "Computer Solution of Large Sparse Positive Definite Systems", 1981).
  *     Every edge joins a level to itself or to a neighbouring level, so the matrix in level
  *     order is block tridiagonal. In each level the vertices with no neighbour in the next
- *     level (interior) come before those with one (frontier).
+ *     level (interior) come before those with one (frontier). A ring's levels hold two strands;
+ *     one strand is cut (ring_cut) and the cut carried as a border, so that the levels of the
+ *     remaining path hold one.
  *   - factorisation: level by level, a dense block holding the previous level's Schur complement
  *     and the level's entries; the previous level's vertices and the level's interior ones are
  *     eliminated with 1x1 and 2x2 pivots chosen by the threshold test of Duff and Reid (ACM TOMS
  *     9, 1983, the test MA27 uses, with Ipopt's pivot tolerance); a candidate that fails the test
- *     is delayed into the next level's block. At the last level everything left is eliminated
- *     by Bunch-Kaufman partial pivoting (Bunch and Kaufman, Math. Comp. 31, 1977). The inertia
+ *     is delayed into the next level's block. At the last level (or where delays pile up)
+ *     what is left is eliminated by Bunch-Kaufman partial pivoting (Bunch and Kaufman, Math.
+ *     Comp. 31, 1977). The inertia
  *     is the count of negative eigenvalues of the 1x1 and 2x2 pivots (Sylvester's law).
  *   - solves: forward and backward substitution level by level.
  *
@@ -26,9 +29,10 @@
  * are taken out of the graph before the levels are formed and carried, like the cut, through
  * every block to the last.
  *
- * Storage: everything the solves need lives in the arrays A and IW that Ipopt owns; the level
- * structure lives in IKEEP. The only state kept between calls is a cache of the last few
- * analyses, keyed by the whole pattern (Ipopt analyses the same pattern at every solve).
+ * Storage: everything the solves need lives in the arrays A and IW that Ipopt owns (IW also
+ * keeps each entry's bucket for the next factorisation of the pattern); the level structure
+ * lives in IKEEP. The only state kept between calls is a cache of the last few analyses, keyed
+ * by the whole pattern (Ipopt analyses the same pattern at every solve).
  */
 #include <math.h>
 #include <pthread.h>
