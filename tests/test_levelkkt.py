@@ -309,3 +309,13 @@ def test_repeated_factorisations_reuse_the_kept_buckets(lib):
         lib.ma27cd_(C.byref(N), _dp(A), C.byref(LA), _ip(iw), C.byref(LIW), _dp(np.zeros(maxfrt.value + 1)),
                     C.byref(maxfrt), _dp(x), _ip(iw1), C.byref(nsteps), _ip(icntl), _ip(info))
         assert np.linalg.norm(M @ x - b) <= 1e-9 * np.linalg.norm(b) * np.linalg.cond(M)
+
+
+def test_without_a_compiler_the_solves_use_mumps_and_say_so(monkeypatch, tmp_path, capsys):
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    monkeypatch.setenv("WINGLAP_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(levelkkt, "_state", {})
+    assert levelkkt.ipopt_linear_options("levelkkt") == {"linear_solver": "mumps"}
+    assert levelkkt.ipopt_linear_options("levelkkt") == {"linear_solver": "mumps"}
+    err = capsys.readouterr().err
+    assert err.count("solved by MUMPS") == 1 and "no-such-compiler" in err
