@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
+from winglap import progress
 from winglap.ocp.solver import levelkkt
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
@@ -315,6 +316,7 @@ def test_without_a_compiler_the_solves_use_mumps_and_say_so(monkeypatch, tmp_pat
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
     monkeypatch.setenv("WINGLAP_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setattr(levelkkt, "_state", {})
+    monkeypatch.setattr(progress, "_warned", set())
     assert levelkkt.ipopt_linear_options("levelkkt") == {"linear_solver": "mumps"}
     assert levelkkt.ipopt_linear_options("levelkkt") == {"linear_solver": "mumps"}
     err = capsys.readouterr().err

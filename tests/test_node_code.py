@@ -6,6 +6,7 @@ import shutil
 import numpy as np
 import pytest
 
+from winglap import progress
 from winglap.ocp.nlp import node_code
 from winglap.ocp.nlp.derivatives import nlp_derivative_builder
 from winglap.ocp.solver.lap import IpoptSettings, LapOCP
@@ -22,7 +23,7 @@ def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("WINGLAP_CACHE_DIR", str(tmp_path))
     monkeypatch.delenv("WINGLAP_NODE_CODE", raising=False)
     monkeypatch.setattr(node_code, "_loaded", {})
-    monkeypatch.setattr(node_code, "_warned", set())
+    monkeypatch.setattr(progress, "_warned", set())
     return tmp_path / "nodes"
 
 

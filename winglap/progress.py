@@ -44,6 +44,17 @@ def note(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
 
+_warned: set = set()
+
+
+def warn_once(msg: str) -> None:
+    """``winglap: msg`` on stderr, the first time this process meets ``msg`` (also with
+    ``--quiet``: a warning, not progress)."""
+    if msg not in _warned:
+        _warned.add(msg)
+        print(f"winglap: {msg}", file=sys.stderr, flush=True)
+
+
 def bar(total: int, desc: str, unit: str = "it", enabled: bool = True):
     """A tqdm bar on stderr for ``total`` steps (a disabled one, which does nothing, when
     :func:`bars_on` or ``enabled`` is False).  Use as a context manager and call ``.update()``."""

@@ -51,6 +51,22 @@ def run_compiler(args: list[str], what: str, cwd: str | Path | None = None) -> f
     return time.perf_counter() - t0
 
 
+def install_shared(source: str, c_name: str, lib: Path, flags: tuple[str, ...] = ("-O2",)) -> None:
+    """Compile the C text ``source`` (written as ``c_name``) into the shared library ``lib``
+    through a temporary folder beside it, renamed into place: parallel processes never load a
+    half-written library."""
+    import os
+    import tempfile
+
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="winglap-build-", dir=lib.parent) as tmp:
+        c_file = Path(tmp, c_name)
+        c_file.write_text(source)
+        out = Path(tmp, lib.name)
+        compile_shared([c_file], out, flags=flags)
+        os.replace(out, lib)
+
+
 def compile_shared(sources: list[str | Path], lib: str | Path, flags: tuple[str, ...] = ("-O2",)) -> float:
     """``$CC -O2 -shared -fPIC -o lib sources -lm``; returns the compile wall time [s]."""
     args = [*flags, "-shared", "-fPIC", "-o", str(lib), *map(str, sources), "-lm"]

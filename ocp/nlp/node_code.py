@@ -25,19 +25,18 @@ from __future__ import annotations
 
 import hashlib
 import os
-import sys
 import tempfile
 from pathlib import Path
 
 import casadi as ca
 
 from winglap.cache import cache_dir
+from winglap.progress import warn_once
 
 __all__ = ["MODES", "compiled_node_functions", "node_code_mode", "node_table"]
 
 #: ``WINGLAP_NODE_CODE``: "compiled" (the default) or "vm"
 MODES = ("compiled", "vm")
-_warned: set = set()
 _loaded: dict = {}  # library path -> {name: external}, loaded once per process
 
 
@@ -49,12 +48,6 @@ def node_code_mode() -> str:
     return mode
 
 
-def _note_once(msg: str) -> None:
-    if msg not in _warned:
-        _warned.add(msg)
-        print(f"winglap: {msg}", file=sys.stderr, flush=True)
-
-
 def _generate(functions: list) -> str:
     """The C source of ``functions`` (one translation unit, no header)."""
     with tempfile.TemporaryDirectory(prefix="winglap-nodes-") as tmp:
@@ -63,19 +56,6 @@ def _generate(functions: list) -> str:
             cg.add(f)
         cg.generate(tmp + os.sep)
         return Path(tmp, "winglap_nodes.c").read_text()
-
-
-def _build(source: str, lib: Path) -> None:
-    """Compile ``source`` into ``lib`` through a temporary file renamed into place."""
-    from winglap.ocp.export_c.compiler import compile_shared
-
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="winglap-nodes-", dir=lib.parent) as tmp:
-        c_file = Path(tmp, "winglap_nodes.c")
-        c_file.write_text(source)
-        out = Path(tmp, lib.name)
-        compile_shared([c_file], out)
-        os.replace(out, lib)
 
 
 def node_table(functions: list):
@@ -100,7 +80,7 @@ def compiled_node_functions(functions: list) -> list | None:
     (``WINGLAP_NODE_CODE=vm``, or no working compiler: said once on stderr)."""
     if node_code_mode() == "vm":
         return None
-    from winglap.ocp.export_c.compiler import CompilerError
+    from winglap.ocp.export_c.compiler import CompilerError, install_shared
 
     key = hashlib.sha256((ca.__version__ + "\n" + _generate(functions)).encode()).hexdigest()[:24]
     # the library's symbols carry the key: a process may load several of these libraries and the
@@ -114,14 +94,14 @@ def compiled_node_functions(functions: list) -> list | None:
         if not lib.exists():
             renamed = [ca.Function(n, f.sx_in(), f.call(f.sx_in()), f.name_in(), f.name_out())
                        for n, f in zip(names, functions)]
-            _build(_generate(renamed), lib)
+            install_shared(_generate(renamed), "winglap_nodes.c", lib)
         ext = {n: ca.external(n, str(lib)) for n in names}
     except CompilerError as exc:
-        _note_once(f"the lap's node functions are evaluated in CasADi's virtual machine "
+        warn_once(f"the lap's node functions are evaluated in CasADi's virtual machine "
                    f"(set WINGLAP_NODE_CODE=vm to say so and silence this): {str(exc).splitlines()[0]}")
         return None
     except (OSError, RuntimeError) as exc:  # an unwritable cache, a library that does not load
-        _note_once(f"the lap's node functions are evaluated in CasADi's virtual machine: {lib}: "
+        warn_once(f"the lap's node functions are evaluated in CasADi's virtual machine: {lib}: "
                    f"{' '.join(str(exc).split())[:300]}")
         return None
     _loaded[str(lib)] = ext

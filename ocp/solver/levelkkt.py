@@ -25,11 +25,10 @@ from __future__ import annotations
 
 import hashlib
 import os
-import sys
-import tempfile
 from pathlib import Path
 
 from winglap.cache import cache_dir
+from winglap.progress import warn_once
 
 __all__ = ["LINEAR_SOLVERS", "default_linear_solver", "ipopt_linear_options", "library_path"]
 
@@ -48,18 +47,12 @@ def default_linear_solver() -> str:
     return name
 
 
-def _note_once(msg: str) -> None:
-    if msg not in _state.setdefault("notes", set()):
-        _state["notes"].add(msg)
-        print(f"winglap: {msg}", file=sys.stderr, flush=True)
-
-
 def library_path() -> Path | None:
     """The compiled level-set solver (built on first use, then from the cache), or None where it
     cannot be built or loaded (said once on stderr)."""
     if "path" in _state:
         return _state["path"]
-    from winglap.ocp.export_c.compiler import CompilerError, compile_shared
+    from winglap.ocp.export_c.compiler import CompilerError, install_shared
 
     source = SOURCE.read_text()
     key = hashlib.sha256((" ".join(FLAGS) + "\n" + source).encode()).hexdigest()[:24]
@@ -67,17 +60,13 @@ def library_path() -> Path | None:
     path: Path | None = lib
     try:
         if not lib.exists():
-            lib.parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(prefix="winglap-levelkkt-", dir=lib.parent) as tmp:
-                out = Path(tmp, lib.name)
-                compile_shared([SOURCE], out, flags=FLAGS)
-                os.replace(out, lib)
+            install_shared(source, SOURCE.name, lib, flags=FLAGS)
     except CompilerError as exc:
-        _note_once("the lap's KKT systems are solved by MUMPS (set WINGLAP_LINEAR_SOLVER=mumps to say "
+        warn_once("the lap's KKT systems are solved by MUMPS (set WINGLAP_LINEAR_SOLVER=mumps to say "
                    f"so and silence this): {str(exc).splitlines()[0]}")
         path = None
     except OSError as exc:  # an unwritable cache
-        _note_once(f"the lap's KKT systems are solved by MUMPS: {lib}: {' '.join(str(exc).split())[:300]}")
+        warn_once(f"the lap's KKT systems are solved by MUMPS: {lib}: {' '.join(str(exc).split())[:300]}")
         path = None
     _state["path"] = path
     return path
