@@ -63,6 +63,15 @@ def bound_sigma(tr, x: np.ndarray, lam_x: np.ndarray) -> np.ndarray:
     return np.abs(lam_x) / np.maximum(dist_x, 1e-300)
 
 
+def checked(f, K: sps.csc_matrix, b: np.ndarray, rtol: float):
+    """``f`` (a factorisation of ``K`` with ``solve``) if it reproduces ``K`` on the right-hand
+    side ``b`` to ``rtol``, else None: a factorisation that fails this check is not used."""
+    y = f.solve(b)
+    if not np.all(np.isfinite(y)) or np.abs(K @ y - b).max() > rtol * np.abs(b).max() * max(1.0, np.abs(y).max()):
+        return None
+    return f
+
+
 class BandedPeriodic:
     """LU of the node-ordered KKT matrix as a band plus the periodic lap's wrap-around.
 
@@ -112,14 +121,8 @@ class BandedPeriodic:
             S_lu = sla.lu_factor(S, check_finite=True)
         except (ValueError, sla.LinAlgError):
             return None
-        f = BandedFactor(self, lub, piv, C, Z, S_lu)
-        # a check on one right-hand side: the band's pivoting is partial, the corner's correction
-        # an m x m solve; a factorisation that does not reproduce K here is not used
-        b = self._check_b
-        y = f.solve(b)
-        if not np.all(np.isfinite(y)) or np.abs(K @ y - b).max() > rtol * np.abs(b).max() * max(1.0, np.abs(y).max()):
-            return None
-        return f
+        # the band's pivoting is partial, the corner's correction an m x m solve
+        return checked(BandedFactor(self, lub, piv, C, Z, S_lu), K, self._check_b, rtol)
 
 
 class BandedFactor:
@@ -224,12 +227,7 @@ class LevelFactorizer:
                 break
         if info[0] != 0:
             return None
-        f = LevelFactor(self, A, iw, maxfrt.value)
-        b = self._check_b
-        y = f.solve(b)
-        if not np.all(np.isfinite(y)) or np.abs(K @ y - b).max() > rtol * np.abs(b).max() * max(1.0, np.abs(y).max()):
-            return None
-        return f
+        return checked(LevelFactor(self, A, iw, maxfrt.value), K, self._check_b, rtol)
 
 
 class LevelFactor:
