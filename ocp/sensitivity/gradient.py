@@ -77,7 +77,7 @@ class RegularisationSensitivity:
         self._order = self._node_order()
         self._patterns: dict = {}
         self._banded: BandedPeriodic | None = None
-        self._level = None  # ((n, nnz), LevelFactorizer) of the last pattern
+        self._level: LevelFactorizer | None = None  # of the one pattern _kkt factorises
         # the Tangent of the last solution analysed (its factorised KKT matrix): one at a time
         self.tangent: Tangent | None = None
 
@@ -134,9 +134,10 @@ class RegularisationSensitivity:
         return self._matrix(x, p, lam_g, lam_x, ordered=False)
 
     def _kkt(self, x, p, lam_g, lam_x):
-        """The factorised :meth:`kkt_matrix` (an object with ``solve``): node by node where it can,
-        by the banded LU with the periodic corner (:class:`BandedPeriodic`), or SuperLU in node
-        order where that one declines."""
+        """The factorised :meth:`kkt_matrix` (an object with ``solve``): by the level-set LDL^T
+        (:class:`LevelFactorizer`) where it is available and passes its check; else, node by
+        node, by the banded LU with the periodic corner (:class:`BandedPeriodic`), or SuperLU in
+        node order where that one declines (SuperLU's own order for the simultaneous NLP)."""
         if self._order is None:
             K = self.kkt_matrix(x, p, lam_g, lam_x)
             f = self._level_factor(K)
@@ -153,10 +154,9 @@ class RegularisationSensitivity:
 
     def _level_factor(self, K):
         """The level-set LDL^T of ``K`` (None where it is not available or declines)."""
-        key = (K.shape[0], K.nnz)
-        if self._level is None or self._level[0] != key:
-            self._level = (key, LevelFactorizer(K.indices, K.indptr, K.shape[0]))
-        return self._level[1].factor(K)
+        if self._level is None:
+            self._level = LevelFactorizer(K.indices, K.indptr, K.shape[0])
+        return self._level.factor(K)
 
     def gradient(self, x, p, lam_g, lam_x, correction: bool = True):
         """``(lam_p, dR*/dp)`` at a solution, from one evaluation of the parameter derivatives.
