@@ -12,7 +12,6 @@ extra unknowns and is about a fifth larger.
 from __future__ import annotations
 
 import argparse
-import ctypes as C
 import statistics
 import time
 
@@ -22,10 +21,6 @@ import scipy.sparse.linalg as spla
 from winglap import REAR_WING, LapOCP, load_track
 from winglap.ocp.sensitivity.gradient import RegularisationSensitivity
 from winglap.ocp.sensitivity.kkt import BandedPeriodic, LevelFactorizer
-
-
-def _p(a, kind=C.c_int):
-    return a.ctypes.data_as(C.POINTER(kind))
 
 
 def main(argv=None) -> None:
@@ -44,21 +39,17 @@ def main(argv=None) -> None:
 
     t0 = time.perf_counter()
     lf = LevelFactorizer(K.indices, K.indptr, n)
-    if lf.lib is None:
+    if lf.calls is None:
         raise SystemExit("the level-set solver cannot be built here (no C compiler)")
     t_an = time.perf_counter() - t0
-    d = lambda x: _p(x, C.c_double)  # noqa: E731
-    vals = np.ascontiguousarray(K.data[lf.lower], float)
-    N, NZ, nsteps, maxfrt = C.c_int(n), C.c_int(lf.nz), C.c_int(1), C.c_int(0)
-    info, iw1 = np.zeros(20, np.int32), np.zeros(2 * n, np.int32)
+    calls, an = lf.calls, lf.an
+    vals = K.data[lf.lower]
     A, iw = np.empty(2 * lf.la), np.zeros(2 * lf.liw, np.int32)  # one workspace, as in Ipopt
-    LA, LIW = C.c_int(A.size), C.c_int(iw.size)
     times = []
     for _ in range(a.repeat):
-        A[:lf.nz] = vals
+        A[:an.nz] = vals
         t0 = time.perf_counter()
-        lf.lib.ma27bd_(C.byref(N), C.byref(NZ), _p(lf.irn), _p(lf.icn), d(A), C.byref(LA), _p(iw), C.byref(LIW),
-                       _p(lf.ikeep), C.byref(nsteps), C.byref(maxfrt), _p(iw1), _p(lf.icntl), d(lf.cntl), _p(info))
+        info, maxfrt = calls.factorise(an, A, iw)
         times.append(time.perf_counter() - t0)
         if info[0] != 0:
             raise SystemExit(f"factorisation flag {int(info[0])}")
@@ -69,8 +60,7 @@ def main(argv=None) -> None:
     for _ in range(a.repeat):
         x = b.copy()
         t0 = time.perf_counter()
-        lf.lib.ma27cd_(C.byref(N), d(A), C.byref(LA), _p(iw), C.byref(LIW), d(np.empty(maxfrt.value + 1)),
-                       C.byref(maxfrt), d(x), _p(np.zeros(1, np.int32)), C.byref(nsteps), _p(lf.icntl), _p(info))
+        calls.solve(an, A, iw, maxfrt, x)
         st.append(time.perf_counter() - t0)
     res = np.abs(K @ x - b).max() / np.abs(b).max()
 

@@ -1,7 +1,5 @@
 """The level-set KKT solver (ocp/solver/levelkkt.c) against dense linear algebra, and the lap
 solved through it against Ipopt + MUMPS."""
-import ctypes as C
-
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -17,53 +15,19 @@ def lib():
     path = levelkkt.library_path()
     if path is None:
         pytest.skip("no C compiler: the level-set solver cannot be built")
-    return C.CDLL(str(path))
-
-
-def _ip(a):
-    return a.ctypes.data_as(C.POINTER(C.c_int))
-
-
-def _dp(a):
-    return a.ctypes.data_as(C.POINTER(C.c_double))
+    return levelkkt.MA27Calls(path)
 
 
 def factor_solve(lib, n, irn, icn, vals, rhs, pivtol=1e-8, la_factor=5, liw_factor=5):
     """MA27's calling sequence as Ipopt makes it (analysis, factorisation with the memory
     retries, one solve): ``(x, negative eigenvalues, flag)``."""
-    icntl = np.zeros(30, np.int32)
-    cntl = np.zeros(5)
-    lib.ma27id_(_ip(icntl), _dp(cntl))
-    cntl[0] = pivtol
-    N, NZ = C.c_int(n), C.c_int(len(irn))
-    ikeep, iw1 = np.zeros(3 * n, np.int32), np.zeros(2 * n, np.int32)
-    nsteps, iflag, ops = C.c_int(0), C.c_int(0), C.c_double(0)
-    info = np.zeros(20, np.int32)
-    iw = np.zeros(2 * len(irn) + 3 * n + 1, np.int32)
-    liw = C.c_int(len(iw))
-    lib.ma27ad_(C.byref(N), C.byref(NZ), _ip(irn), _ip(icn), _ip(iw), C.byref(liw), _ip(ikeep), _ip(iw1),
-                C.byref(nsteps), C.byref(iflag), _ip(icntl), _dp(cntl), _ip(info), C.byref(ops))
-    assert info[0] == 0, info
-    la, liwv = max(len(irn), int(la_factor * info[4])), int(liw_factor * info[5])
-    for _ in range(20):
-        A = np.zeros(la)
-        A[:len(vals)] = vals
-        iw = np.zeros(liwv, np.int32)
-        LA, LIW, maxfrt = C.c_int(la), C.c_int(liwv), C.c_int(0)
-        lib.ma27bd_(C.byref(N), C.byref(NZ), _ip(irn), _ip(icn), _dp(A), C.byref(LA), _ip(iw), C.byref(LIW),
-                    _ip(ikeep), C.byref(nsteps), C.byref(maxfrt), _ip(iw1), _ip(icntl), _dp(cntl), _ip(info))
-        if info[0] == -4:
-            la = 2 * int(info[1])
-        elif info[0] == -3:
-            liwv = 2 * int(info[1])
-        else:
-            break
+    an = lib.analyse(n, irn, icn, pivtol)
+    assert an.flag == 0
+    info, A, iw, maxfrt = lib.factorise_growing(an, vals, int(la_factor * an.la), int(liw_factor * an.liw))
     neg, flag = int(info[14]), int(info[0])
-    x = rhs.copy()
+    x = np.array(rhs, float, copy=True)
     if flag == 0:
-        work = np.zeros(maxfrt.value + 1)
-        lib.ma27cd_(C.byref(N), _dp(A), C.byref(LA), _ip(iw), C.byref(LIW), _dp(work), C.byref(maxfrt), _dp(x),
-                    _ip(iw1), C.byref(nsteps), _ip(icntl), _ip(info))
+        assert lib.solve(an, A, iw, maxfrt, x) == 0
     return x, neg, flag
 
 
@@ -288,28 +252,17 @@ def test_repeated_factorisations_reuse_the_kept_buckets(lib):
     irn, icn, v1 = triplets(M1)
     _, _, v2 = triplets(M2)
     assert len(v1) == len(v2)
-    icntl, cntl = np.zeros(30, np.int32), np.zeros(5)
-    lib.ma27id_(_ip(icntl), _dp(cntl))
-    cntl[0] = 1e-3
-    N, NZ = C.c_int(n), C.c_int(len(irn))
-    ikeep, iw1, info = np.zeros(3 * n, np.int32), np.zeros(2 * n, np.int32), np.zeros(20, np.int32)
-    nsteps, iflag, ops, liw0 = C.c_int(0), C.c_int(0), C.c_double(0), C.c_int(1)
-    lib.ma27ad_(C.byref(N), C.byref(NZ), _ip(irn), _ip(icn), _ip(np.zeros(1, np.int32)), C.byref(liw0),
-                _ip(ikeep), _ip(iw1), C.byref(nsteps), C.byref(iflag), _ip(icntl), _dp(cntl), _ip(info),
-                C.byref(ops))
-    la, liw = 5 * int(info[4]), 5 * int(info[5])
-    A, iw = np.zeros(la), np.zeros(liw, np.int32)  # one workspace for both, as in Ipopt
-    LA, LIW, maxfrt = C.c_int(la), C.c_int(liw), C.c_int(0)
+    an = lib.analyse(n, irn, icn, 1e-3)
+    A, iw = np.zeros(5 * an.la), np.zeros(5 * an.liw, np.int32)  # one workspace for both, as in Ipopt
     for M, v in ((M1, v1), (M2, v2), (M1, v1)):
         A[:len(v)] = v
-        lib.ma27bd_(C.byref(N), C.byref(NZ), _ip(irn), _ip(icn), _dp(A), C.byref(LA), _ip(iw), C.byref(LIW),
-                    _ip(ikeep), C.byref(nsteps), C.byref(maxfrt), _ip(iw1), _ip(icntl), _dp(cntl), _ip(info))
+        info, maxfrt = lib.factorise(an, A, iw)
         assert info[0] == 0 and info[14] == int((np.linalg.eigvalsh(M) < 0).sum())
         b = rng.standard_normal(n)
         x = b.copy()
-        lib.ma27cd_(C.byref(N), _dp(A), C.byref(LA), _ip(iw), C.byref(LIW), _dp(np.zeros(maxfrt.value + 1)),
-                    C.byref(maxfrt), _dp(x), _ip(iw1), C.byref(nsteps), _ip(icntl), _ip(info))
+        assert lib.solve(an, A, iw, maxfrt, x) == 0
         assert np.linalg.norm(M @ x - b) <= 1e-9 * np.linalg.norm(b) * np.linalg.cond(M)
+
 
 
 def test_without_a_compiler_the_solves_use_mumps_and_say_so(monkeypatch, tmp_path, capsys):

@@ -10,8 +10,6 @@ periodic lap's wrap-around in node order (where that library cannot be built),
 """
 from __future__ import annotations
 
-import ctypes
-
 import casadi as ca
 import numpy as np
 import scipy.linalg as sla
@@ -163,71 +161,29 @@ class LevelFactorizer:
     PIVTOL = 1e-4
 
     def __init__(self, indices: np.ndarray, indptr: np.ndarray, n: int):
-        from winglap.ocp.solver.levelkkt import library_path
+        from winglap.ocp.solver.levelkkt import MA27Calls, library_path
 
         path = library_path()
-        self.lib = None if path is None else ctypes.CDLL(str(path))
-        self.n = n
         cols = np.repeat(np.arange(n), np.diff(indptr))
         rows = np.asarray(indices, np.int64)
         self.lower = rows >= cols  # the CSC entries the factorisation reads
-        self.irn = np.ascontiguousarray(rows[self.lower] + 1, np.int32)
-        self.icn = np.ascontiguousarray(cols[self.lower] + 1, np.int32)
-        self.nz = int(self.irn.size)
-        self.ikeep = np.zeros(3 * n, np.int32)
-        self.icntl, self.cntl = np.zeros(30, np.int32), np.zeros(5)
-        self.la = self.liw = 0
         self._check_b = np.random.default_rng(0).standard_normal(n)
-        if self.lib is not None and not self._analyse():
-            self.lib = None
-
-    @staticmethod
-    def _p(a, kind=ctypes.c_int):
-        return a.ctypes.data_as(ctypes.POINTER(kind))
-
-    def _analyse(self) -> bool:
-        lib, i, d = self.lib, self._p, lambda a: self._p(a, ctypes.c_double)
-        lib.ma27id_(i(self.icntl), d(self.cntl))
-        self.cntl[0] = self.PIVTOL
-        N, NZ = ctypes.c_int(self.n), ctypes.c_int(self.nz)
-        iw = np.zeros(1, np.int32)
-        liw, nsteps, iflag, ops = ctypes.c_int(1), ctypes.c_int(0), ctypes.c_int(0), ctypes.c_double(0.0)
-        info = np.zeros(20, np.int32)
-        iw1 = np.zeros(2 * self.n, np.int32)
-        lib.ma27ad_(ctypes.byref(N), ctypes.byref(NZ), i(self.irn), i(self.icn), i(iw), ctypes.byref(liw),
-                    i(self.ikeep), i(iw1), ctypes.byref(nsteps), ctypes.byref(iflag), i(self.icntl),
-                    d(self.cntl), i(info), ctypes.byref(ops))
-        if info[0] != 0:
-            return False
-        self.la, self.liw = max(self.nz, int(1.5 * info[4])), int(1.5 * info[5])
-        return True
+        self.calls = None if path is None else MA27Calls(path)
+        if self.calls is not None:
+            self.an = self.calls.analyse(n, rows[self.lower] + 1, cols[self.lower] + 1, self.PIVTOL)
+            if self.an.flag != 0:
+                self.calls = None
+            # 1.5 times the suggested sizes (Ipopt takes 5); the factorisation grows them if asked
+            self.la, self.liw = int(1.5 * self.an.la), int(1.5 * self.an.liw)
 
     def factor(self, K: sps.csc_matrix, rtol: float = 1e-10):
-        if self.lib is None:
+        if self.calls is None:
             return None
-        lib, i, d = self.lib, self._p, lambda a: self._p(a, ctypes.c_double)
-        vals = np.ascontiguousarray(K.data[self.lower], float)
-        N, NZ = ctypes.c_int(self.n), ctypes.c_int(self.nz)
-        nsteps, maxfrt = ctypes.c_int(1), ctypes.c_int(0)
-        info = np.zeros(20, np.int32)
-        iw1 = np.zeros(2 * self.n, np.int32)
-        for _ in range(8):
-            A = np.empty(self.la)
-            A[:self.nz] = vals
-            iw = np.empty(self.liw, np.int32)
-            LA, LIW = ctypes.c_int(self.la), ctypes.c_int(self.liw)
-            lib.ma27bd_(ctypes.byref(N), ctypes.byref(NZ), i(self.irn), i(self.icn), d(A), ctypes.byref(LA),
-                        i(iw), ctypes.byref(LIW), i(self.ikeep), ctypes.byref(nsteps), ctypes.byref(maxfrt),
-                        i(iw1), i(self.icntl), d(self.cntl), i(info))
-            if info[0] == -4:
-                self.la = 2 * int(info[1])
-            elif info[0] == -3:
-                self.liw = 2 * int(info[1])
-            else:
-                break
+        info, A, iw, maxfrt = self.calls.factorise_growing(self.an, K.data[self.lower], self.la, self.liw)
+        self.la, self.liw = A.size, iw.size
         if info[0] != 0:
             return None
-        return checked(LevelFactor(self, A, iw, maxfrt.value), K, self._check_b, rtol)
+        return checked(LevelFactor(self, A, iw, maxfrt), K, self._check_b, rtol)
 
 
 class LevelFactor:
@@ -237,17 +193,10 @@ class LevelFactor:
         self._o, self._A, self._iw, self._maxfrt = owner, A, iw, maxfrt
 
     def _solve1(self, b: np.ndarray) -> np.ndarray:
-        o, p = self._o, self._o._p
         x = np.array(b, float, copy=True)
-        N, LA, LIW = ctypes.c_int(o.n), ctypes.c_int(self._A.size), ctypes.c_int(self._iw.size)
-        maxfrt, nsteps = ctypes.c_int(self._maxfrt), ctypes.c_int(1)
-        work = np.empty(self._maxfrt + 1)
-        iw1, info = np.zeros(1, np.int32), np.zeros(20, np.int32)
-        o.lib.ma27cd_(ctypes.byref(N), p(self._A, ctypes.c_double), ctypes.byref(LA), p(self._iw),
-                      ctypes.byref(LIW), p(work, ctypes.c_double), ctypes.byref(maxfrt), p(x, ctypes.c_double),
-                      p(iw1), ctypes.byref(nsteps), p(o.icntl), p(info))
-        if info[0] != 0:
-            raise np.linalg.LinAlgError(f"level-set KKT solve: flag {int(info[0])}")
+        flag = self._o.calls.solve(self._o.an, self._A, self._iw, self._maxfrt, x)
+        if flag != 0:
+            raise np.linalg.LinAlgError(f"level-set KKT solve: flag {flag}")
         return x
 
     def solve(self, b: np.ndarray) -> np.ndarray:

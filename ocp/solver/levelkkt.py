@@ -23,14 +23,17 @@ loads "HSL" routines at run time from the library its option ``hsllib`` names, s
 """
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 from pathlib import Path
 
+import numpy as np
+
 from winglap.cache import cache_dir
 from winglap.progress import warn_once
 
-__all__ = ["LINEAR_SOLVERS", "default_linear_solver", "ipopt_linear_options", "library_path"]
+__all__ = ["LINEAR_SOLVERS", "MA27Calls", "default_linear_solver", "ipopt_linear_options", "library_path"]
 
 #: the linear solvers winglap names: its own level-set LDL^T and Ipopt's MUMPS
 LINEAR_SOLVERS = ("levelkkt", "mumps")
@@ -82,3 +85,85 @@ def ipopt_linear_options(name: str) -> dict:
     if path is None:
         return {"linear_solver": "mumps"}
     return {"linear_solver": "ma27", "hsllib": str(path)}
+
+
+class Analysis:
+    """What :meth:`MA27Calls.analyse` keeps of a pattern: the 1-based triplets, the level
+    structure (``ikeep``), the controls, and the suggested sizes of A and IW."""
+
+    def __init__(self, n: int, irn: np.ndarray, icn: np.ndarray):
+        self.n, self.nz = n, int(irn.size)
+        self.irn = np.ascontiguousarray(irn, np.int32)
+        self.icn = np.ascontiguousarray(icn, np.int32)
+        self.ikeep = np.zeros(3 * n, np.int32)
+        self.icntl, self.cntl = np.zeros(30, np.int32), np.zeros(5)  # CNTL(1): the pivot threshold
+        self.flag = 0
+        self.la = self.liw = 0  # MA27's NRLNEC and NIRNEC: INFO(5) and INFO(6)
+
+
+def _p(a: np.ndarray, kind=ctypes.c_int):
+    return a.ctypes.data_as(ctypes.POINTER(kind))
+
+
+def _d(a: np.ndarray):
+    return _p(a, ctypes.c_double)
+
+
+class MA27Calls:
+    """The library's four entry points through ctypes, with MA27's argument lists (as Ipopt makes
+    them): :meth:`analyse` a pattern, :meth:`factorise` values into a workspace, :meth:`solve`."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.lib = ctypes.CDLL(str(path))
+
+    def analyse(self, n: int, irn: np.ndarray, icn: np.ndarray, pivtol: float) -> Analysis:
+        """``irn``, ``icn``: 1-based rows and columns of the lower (or upper) triangle's entries;
+        ``Analysis.flag`` is INFO(1), 0 on success."""
+        an = Analysis(n, irn, icn)
+        self.lib.ma27id_(_p(an.icntl), _d(an.cntl))
+        an.cntl[0] = pivtol
+        info = np.zeros(20, np.int32)
+        N, NZ, liw = ctypes.c_int(n), ctypes.c_int(an.nz), ctypes.c_int(1)
+        nsteps, iflag, ops = ctypes.c_int(0), ctypes.c_int(0), ctypes.c_double(0.0)
+        self.lib.ma27ad_(ctypes.byref(N), ctypes.byref(NZ), _p(an.irn), _p(an.icn), _p(np.zeros(1, np.int32)),
+                         ctypes.byref(liw), _p(an.ikeep), _p(np.zeros(2 * n, np.int32)), ctypes.byref(nsteps),
+                         ctypes.byref(iflag), _p(an.icntl), _d(an.cntl), _p(info), ctypes.byref(ops))
+        an.flag, an.la, an.liw = int(info[0]), int(info[4]), int(info[5])
+        return an
+
+    def factorise(self, an: Analysis, A: np.ndarray, iw: np.ndarray) -> tuple[np.ndarray, int]:
+        """Factorise the values in ``A[:nz]`` (in the triplets' order) into ``A`` and ``iw``:
+        ``(INFO, maxfrt)``. INFO(1): 0, 3 (singular; INFO(2) the rank), -3 or -4 (IW or A too
+        small; INFO(2) the size asked for); INFO(15) the negative eigenvalues."""
+        info = np.zeros(20, np.int32)
+        N, NZ = ctypes.c_int(an.n), ctypes.c_int(an.nz)
+        LA, LIW, nsteps, maxfrt = ctypes.c_int(A.size), ctypes.c_int(iw.size), ctypes.c_int(1), ctypes.c_int(0)
+        self.lib.ma27bd_(ctypes.byref(N), ctypes.byref(NZ), _p(an.irn), _p(an.icn), _d(A), ctypes.byref(LA),
+                         _p(iw), ctypes.byref(LIW), _p(an.ikeep), ctypes.byref(nsteps), ctypes.byref(maxfrt),
+                         _p(np.zeros(2 * an.n, np.int32)), _p(an.icntl), _d(an.cntl), _p(info))
+        return info, maxfrt.value
+
+    def factorise_growing(self, an: Analysis, vals: np.ndarray, la: int, liw: int):
+        """:meth:`factorise` into new arrays of ``la`` and ``liw`` entries, grown as INFO asks
+        (as Ipopt does): ``(INFO, A, iw, maxfrt)``."""
+        for _ in range(20):
+            A, iw = np.empty(max(la, an.nz)), np.empty(liw, np.int32)
+            A[:an.nz] = vals
+            info, maxfrt = self.factorise(an, A, iw)
+            if info[0] == -4:
+                la = 2 * int(info[1])
+            elif info[0] == -3:
+                liw = 2 * int(info[1])
+            else:
+                break
+        return info, A, iw, maxfrt
+
+    def solve(self, an: Analysis, A: np.ndarray, iw: np.ndarray, maxfrt: int, x: np.ndarray) -> int:
+        """Overwrite ``x`` (float64, contiguous) with the solution; INFO(1), 0 on success."""
+        info = np.zeros(20, np.int32)
+        N, LA, LIW = ctypes.c_int(an.n), ctypes.c_int(A.size), ctypes.c_int(iw.size)
+        mf, nsteps = ctypes.c_int(maxfrt), ctypes.c_int(1)
+        self.lib.ma27cd_(ctypes.byref(N), _d(A), ctypes.byref(LA), _p(iw), ctypes.byref(LIW),
+                         _d(np.empty(maxfrt + 1)), ctypes.byref(mf), _d(x), _p(np.zeros(1, np.int32)),
+                         ctypes.byref(nsteps), _p(an.icntl), _p(info))
+        return int(info[0])
