@@ -39,6 +39,7 @@ from winglap.tracks import load_track  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "tracks"
 DEFAULT_TRACKS = "synthetic-3100:2,Catalunya:2.5,Monza:2.5"
+LOG_DIR = Path(tempfile.mkdtemp(prefix="winglap-bench-"))  # Ipopt's log files (timing statistics)
 
 #: the Ipopt candidates: name -> (what it is, the Ipopt options over the default ones; the linear
 #: solver MUMPS unless the options name another)
@@ -131,7 +132,8 @@ def run_ipopt(track, ds: float, options: dict, max_iter: int, compiled: bool = F
     """One cold Ipopt solve of the lap NLP with ``options`` over today's (``compiled``: the NLP
     compiled to C, its build or cache lookup excluded)."""
     options = dict(options)
-    log = Path(tempfile.mkdtemp(prefix="winglap-bench-")) / "ipopt.log"
+    log = LOG_DIR / "ipopt.log"  # each solve's own, read right after it
+    log.unlink(missing_ok=True)  # no figures of an earlier solve for one that writes none
     # Ipopt's own timing of its primal-dual (KKT) systems, from its log file
     options.update(print_timing_statistics="yes", output_file=str(log), file_print_level=3)
     settings = IpoptSettings(race=False, restart_after=0, max_iter=max_iter,

@@ -35,7 +35,7 @@ class IpoptSettings:
     print_level: int = 0
     # "levelkkt" (winglap's level-set LDL^T behind Ipopt's MA27 interface, the default; MUMPS where
     # it cannot be compiled), "mumps", or any linear solver Ipopt knows (winglap.ocp.solver.levelkkt)
-    linear_solver: str = field(default_factory=lambda: _default_linear_solver())
+    linear_solver: str = field(default_factory=_default_linear_solver)
     extra: dict = field(default_factory=dict)
     # cold starts: abandon a start after this many iterations and try the next guess
     # (0 disables restarts); the friction margins of the next guesses' speed profiles
